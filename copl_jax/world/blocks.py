@@ -148,3 +148,13 @@ BLOCK_NEEDS_TOOL = BLOCK_TOOL_CLASS == TOOL_CLASS["pickaxe"]
 BIOME_NAMES = ("plains", "forest", "flower_forest", "river")
 BIOME = {name: i for i, name in enumerate(BIOME_NAMES)}
 NUM_BIOMES = len(BIOME_NAMES)
+
+# The rule tables as JAX arrays, so jitted code can index them with traced ids (np.asarray gives them back).
+import jax.numpy as jnp  # noqa: E402
+
+ITEM_TOOL_CLASS, ITEM_MINING_SPEED, ITEM_ATTACK_DAMAGE = map(jnp.asarray, (ITEM_TOOL_CLASS, ITEM_MINING_SPEED,
+                                                                           ITEM_ATTACK_DAMAGE))
+BLOCK_SOLID, BLOCK_TARGETABLE, BLOCK_OPAQUE, BLOCK_CROSS_PLANT, BLOCK_NEEDS_TOOL = map(
+    jnp.asarray, (BLOCK_SOLID, BLOCK_TARGETABLE, BLOCK_OPAQUE, BLOCK_CROSS_PLANT, BLOCK_NEEDS_TOOL))
+BLOCK_HARDNESS, BLOCK_TOOL_CLASS, BLOCK_DROP, BLOCK_SHEAR_DROP, BREAK_STEPS, BLOCK_COLOUR = map(
+    jnp.asarray, (BLOCK_HARDNESS, BLOCK_TOOL_CLASS, BLOCK_DROP, BLOCK_SHEAR_DROP, BREAK_STEPS, BLOCK_COLOUR))

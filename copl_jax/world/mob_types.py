@@ -57,3 +57,10 @@ HURT_COOLDOWN_STEPS = 10  # invulnerability after a hit: hits inside it do nothi
 PANIC_STEPS = 60  # how long a hurt animal flees
 WANDER_START_PROB = 1.0 / 40.0  # per idle step, chance to start a walk
 WANDER_MIN_STEPS, WANDER_MAX_STEPS = 20, 60
+
+# The rule tables as JAX arrays, so jitted code can index them with traced ids (np.asarray gives them back).
+import jax.numpy as jnp  # noqa: E402
+
+(MOB_WIDTH, MOB_HEIGHT, MOB_HEALTH, MOB_WANDER_SPEED, MOB_FLEE_SPEED, MOB_MILK_ITEM, MOB_SHEAR_ITEM, MOB_SHEARED_KIND,
+ MOB_COLOUR) = map(jnp.asarray, (MOB_WIDTH, MOB_HEIGHT, MOB_HEALTH, MOB_WANDER_SPEED, MOB_FLEE_SPEED, MOB_MILK_ITEM,
+                                 MOB_SHEAR_ITEM, MOB_SHEARED_KIND, MOB_COLOUR))

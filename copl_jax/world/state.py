@@ -88,6 +88,7 @@ class TaskTable:
     target_source_mob: chex.Array  # int32[T], kind the target item comes from (-1 = none)
     fail_mobs: chex.Array  # bool[T, NUM_MOB_KINDS], killing one of these ends the episode with no reward
     fail_items: chex.Array  # bool[T, NUM_ITEMS], acquiring one of these ends the episode with no reward
+    interaction: chex.Array  # int32[T], the interaction the task needs (1 attack, 2 use)
 
 
 @struct.dataclass

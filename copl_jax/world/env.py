@@ -1,0 +1,263 @@
+"""The environment: gymnax-style ``reset``/``step`` over ``WorldState``, with auto-reset, and ``make``.
+
+``step`` reads as its phases: camera, interaction, movement, animals, drops, task outcome, auto-reset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from typing import Any
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from copl_jax.world import physics, terrain
+from copl_jax.world.blocks import BIOME, NUM_ITEMS
+from copl_jax.world.interact import interact, update_drops
+from copl_jax.world.mob_types import MOB_HEALTH
+from copl_jax.world.mobs import update_mobs
+from copl_jax.world.raycast import block_at
+from copl_jax.world.state import AgentState, DropState, EnvParams, MobState, Observation, WorldState
+from copl_jax.world.targets import nearest_target
+from copl_jax.world.tasks import Instruction, build_task_table, check_task_name
+
+AGENT_HEALTH = 20.0
+MOB_SPAWN_MIN_RANGE = 2.0
+MOB_SPAWN_TRIES = 8
+
+
+def _tree_select(pred: chex.Array, on_true: Any, on_false: Any) -> Any:
+    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
+
+
+class VoxelWorld:
+    """The COPL task world. Pure: every method takes and returns explicit state."""
+
+    def __init__(self, instructions: tuple[Instruction, ...], name: str):
+        self.instructions = instructions
+        self.name = name
+
+    @property
+    def num_actions(self) -> tuple[int, int]:
+        return physics.ACTION_DIMS
+
+    # ------------------------------------------------------------------------------------------------ reset
+    def reset(self, key: chex.PRNGKey, params: EnvParams) -> tuple[Observation, WorldState]:
+        """A fresh episode: draw an instruction, a world from its biome's pool, the agent's start and the animals."""
+        state = self.reset_state(key, params)
+        return self.observe(state, params), state
+
+    def reset_state(self, key: chex.PRNGKey, params: EnvParams) -> WorldState:
+        k_task, k_world, k_spawn, k_yaw, k_mobs, k_heading = jax.random.split(key, 6)
+        tasks = params.tasks
+        task = jax.random.randint(k_task, (), 0, params.num_tasks)
+        slot = tasks.biome_slot[task]
+        pool = params.terrain.shape[1]
+        world = jax.random.randint(k_world, (), 0, pool)
+        blocks = params.terrain[slot, world]
+        ground = params.ground_height[slot, world]
+        columns = params.spawn_columns[slot, world]
+        column = columns[jax.random.randint(k_spawn, (), 0, columns.shape[0])]
+        agent_pos = jnp.array([column[0] + 0.5, ground[column[0], column[1]], column[1] + 0.5], jnp.float32)
+        yaw = physics.CAMERA_STEP * jax.random.randint(k_yaw, (), 0, 12).astype(jnp.float32)
+
+        kinds = tasks.spawn_kinds[task]
+        n = kinds.shape[0]
+        mob_pos = self._place_mobs(k_mobs, agent_pos, tasks.spawn_range[task], ground,
+                                   params.spawnable[slot, world], n)
+        mobs = MobState(
+            kind=jnp.maximum(kinds, 0),
+            pos=mob_pos,
+            heading=jax.random.uniform(k_heading, (n,), minval=0.0, maxval=360.0),
+            health=MOB_HEALTH[jnp.maximum(kinds, 0)],
+            hurt_timer=jnp.zeros(n, jnp.int32),
+            panic_timer=jnp.zeros(n, jnp.int32),
+            wander_timer=jnp.zeros(n, jnp.int32),
+            alive=kinds >= 0,
+            sheared=jnp.zeros(n, bool),
+        )
+        num_drops = 8
+        agent = AgentState(
+            pos=agent_pos,
+            vel_y=jnp.float32(0.0),
+            yaw=yaw,
+            pitch=jnp.float32(0.0),
+            on_ground=jnp.bool_(True),
+            health=jnp.float32(AGENT_HEALTH),
+            held_item=tasks.held_item[task],
+            inventory=jnp.zeros(NUM_ITEMS, jnp.int32),
+        )
+        return WorldState(
+            blocks=blocks,
+            agent=agent,
+            mobs=mobs,
+            drops=DropState(item=jnp.zeros(num_drops, jnp.int32), pos=jnp.zeros((num_drops, 3), jnp.float32),
+                            age=jnp.zeros(num_drops, jnp.int32), alive=jnp.zeros(num_drops, bool)),
+            mining_block=jnp.full(3, -1, jnp.int32),
+            mining_progress=jnp.int32(0),
+            prev_action=jnp.zeros(2, jnp.int32),
+            step_count=jnp.int32(0),
+            task_id=task.astype(jnp.int32),
+            biome=tasks.biome[task],
+        )
+
+    @staticmethod
+    def _place_mobs(key, agent_pos, spawn_range, ground, spawnable, n):
+        """Animals at random spots within ``spawn_range`` of the agent, on free land (a few tries each)."""
+        k_r, k_a = jax.random.split(key)
+        u = jax.random.uniform(k_r, (n, MOB_SPAWN_TRIES))
+        radius = jnp.sqrt(MOB_SPAWN_MIN_RANGE ** 2 + u * (spawn_range ** 2 - MOB_SPAWN_MIN_RANGE ** 2))
+        angle = jax.random.uniform(k_a, (n, MOB_SPAWN_TRIES), minval=0.0, maxval=2 * jnp.pi)
+        size_x, size_z = ground.shape
+        x = jnp.clip(agent_pos[0] + radius * jnp.cos(angle), 1.0, size_x - 1.0)
+        z = jnp.clip(agent_pos[2] + radius * jnp.sin(angle), 1.0, size_z - 1.0)
+        ix, iz = jnp.floor(x).astype(jnp.int32), jnp.floor(z).astype(jnp.int32)
+        ok = spawnable[ix, iz]
+        choice = jnp.argmax(ok, axis=1)  # first good try (0 if none: the animal may then stand on odd ground)
+        rows = jnp.arange(n)
+        cx, cz = ix[rows, choice], iz[rows, choice]
+        return jnp.stack([cx + 0.5, ground[cx, cz].astype(jnp.float32), cz + 0.5], axis=-1)
+
+    # ------------------------------------------------------------------------------------------------ step
+    def step(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams):
+        """One tick. ``action`` is int32[2] (movement, interaction). Auto-resets finished episodes; the observation
+        before the reset is ``info['final_observation']``."""
+        k_step, k_reset = jax.random.split(key)
+        obs_step, state_step, reward, terminated, truncated, info = self.step_env(k_step, state, action, params)
+        done = terminated | truncated
+        state_reset = self.reset_state(k_reset, params)
+        obs_reset = self.observe(state_reset, params)
+        state = _tree_select(done, state_reset, state_step)
+        obs = _tree_select(done, obs_reset, obs_step)
+        info = dict(info, final_observation=obs_step)
+        return obs, state, reward, terminated, truncated, info
+
+    def step_env(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams):
+        """One tick without auto-reset."""
+        action = jnp.asarray(action, jnp.int32)
+        move, act = action[0], action[1]
+        # camera first, so a turn and an attack in the same step act along the new crosshair
+        state = state.replace(agent=physics.apply_camera(state.agent, move))
+        state, events = interact(state, act, params)
+        mobs = state.mobs
+        agent = physics.move_agent(state.agent, move, state.blocks, mobs.kind, mobs.pos, mobs.alive)
+        state = state.replace(agent=agent)
+        state = state.replace(mobs=update_mobs(key, state.mobs, state.blocks, state.agent.pos))
+        state, picked = update_drops(state, params)
+        acquired = events.acquired | picked
+
+        tasks, t = params.tasks, state.task_id
+        target_mob, target_item = tasks.target_mob[t], tasks.target_item[t]
+        success = ((target_mob >= 0) & events.killed[jnp.maximum(target_mob, 0)]) | (
+            (target_item >= 0) & acquired[jnp.maximum(target_item, 0)])
+        failure = ~success & (jnp.any(events.killed & tasks.fail_mobs[t]) | jnp.any(acquired & tasks.fail_items[t]))
+        state = state.replace(step_count=state.step_count + 1, prev_action=action)
+        terminated = success | failure
+        truncated = ~terminated & (state.step_count >= tasks.max_steps[t])
+        reward = jnp.where(success, params.success_reward, 0.0).astype(jnp.float32)
+        target = nearest_target(state, params)
+        info = {
+            "success": success,
+            "failure": failure,
+            "task_id": t,
+            "target_distance": target.distance,
+            "target_in_view": target.in_view,
+            "killed": events.killed,
+            "acquired": acquired,
+        }
+        return self.observe(state, params), state, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------------------------------------ observe
+    def observe(self, state: WorldState, params: EnvParams) -> Observation:
+        agent = state.agent
+        yaw, pitch = jnp.deg2rad(agent.yaw), jnp.deg2rad(agent.pitch)
+        size = jnp.array(state.blocks.shape, jnp.float32)
+        feet = jnp.floor(agent.pos).astype(jnp.int32)
+        offsets = jnp.stack(jnp.meshgrid(*([jnp.arange(-1, 2)] * 3), indexing="ij"), -1).reshape(-1, 3)
+        voxels = block_at(state.blocks, feet + offsets).astype(jnp.int32)
+        rgb = None
+        if params.render:
+            from copl_jax.world.render import render
+
+            rgb, _ = render(state, params)
+        return Observation(
+            compass=jnp.stack([jnp.sin(yaw), jnp.cos(yaw), jnp.sin(pitch), jnp.cos(pitch)]),
+            gps=agent.pos / size,
+            voxels=voxels,
+            biome=state.biome,
+            prev_action=state.prev_action,
+            task_id=state.task_id,
+            rgb=rgb,
+        )
+
+    def instruction(self, task_id: int) -> Instruction:
+        return self.instructions[int(task_id)]
+
+
+# ---------------------------------------------------------------------------------------------------- make
+@dataclasses.dataclass(frozen=True)
+class WorldConfig:
+    """Static settings of ``make``; every field can be overridden by keyword."""
+
+    world_size: int = 64  # columns along x and z
+    world_height: int = 24
+    pool_size: int = 32  # pre-generated worlds per biome that resets draw from
+    max_mobs: int = 8
+    seed: int = 0  # seeds the terrain pool
+    render: bool = False
+    image_height: int = 80
+    image_width: int = 128
+    vertical_fov: float = 70.0
+    view_distance: float = 24.0
+    reach_mob: float = 3.0
+    reach_block: float = 4.5
+    pickup_delay: int = 5
+    success_reward: float = 100.0
+
+
+@partial(jax.jit, static_argnames=("biome", "shape", "pool_size"))
+def _pool(key, biome, shape, pool_size):
+    return terrain.generate_pool(key, biome, shape, pool_size)
+
+
+def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
+    """The environment and parameters of task set ``name`` (see ``TASKS``); ``overrides`` set ``WorldConfig``."""
+    instructions = check_task_name(name)
+    fields = {f.name for f in dataclasses.fields(WorldConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"unknown override(s) {', '.join(map(repr, unknown))} for make({name!r}); accepted: "
+                         f"{', '.join(sorted(fields))}")
+    config = WorldConfig(**overrides)
+    if config.world_size < 2 * terrain.SPAWN_MARGIN + 4:
+        raise ValueError(f"world_size={config.world_size} is too small; accepted: >= {2 * terrain.SPAWN_MARGIN + 4}")
+    if config.world_height < 12:
+        raise ValueError(f"world_height={config.world_height} is too small; accepted: >= 12")
+    if config.pool_size < 1:
+        raise ValueError(f"pool_size={config.pool_size}; accepted: >= 1")
+    table, biomes = build_task_table(instructions, config.max_mobs)
+    shape = (config.world_size, config.world_height, config.world_size)
+    pools = [_pool(jax.random.fold_in(jax.random.PRNGKey(config.seed), BIOME[b]), BIOME[b], shape, config.pool_size)
+             for b in biomes]
+    params = EnvParams(
+        terrain=jnp.stack([p.blocks for p in pools]),
+        spawn_columns=jnp.stack([p.spawn_columns for p in pools]),
+        ground_height=jnp.stack([p.ground_height for p in pools]),
+        spawnable=jnp.stack([p.spawnable for p in pools]),
+        tasks=jax.tree.map(jnp.asarray, table),
+        success_reward=config.success_reward,
+        reach_mob=config.reach_mob,
+        reach_block=config.reach_block,
+        view_distance=config.view_distance,
+        pickup_delay=config.pickup_delay,
+        render=config.render,
+        image_height=config.image_height,
+        image_width=config.image_width,
+        vertical_fov=config.vertical_fov,
+    )
+    return VoxelWorld(instructions, name), params
+
+
+__all__ = ["VoxelWorld", "WorldConfig", "make"]
