@@ -7,7 +7,7 @@
 
 from copl_jax.world.blocks import BIOME_NAMES, BLOCK_NAMES, ITEM_NAMES
 from copl_jax.world.classes import CLASS_NAMES
-from copl_jax.world.env import VoxelWorld, WorldConfig, make
+from copl_jax.world.env import VoxelWorld, WorldConfig, make, single_instruction
 from copl_jax.world.mob_types import MOB_NAMES
 from copl_jax.world.physics import ACTION_DIMS, INTERACT_NAMES, MOVE_NAMES
 from copl_jax.world.state import EnvParams, Observation, WorldState
@@ -30,4 +30,5 @@ __all__ = [
     "WorldConfig",
     "WorldState",
     "make",
+    "single_instruction",
 ]

@@ -124,7 +124,7 @@ def breaking_steps(hardness: float, mining_speed: float) -> int:
         return np.iinfo(np.int32).max
     if hardness <= 0.0:
         return 1
-    return 1 + math.ceil(20.0 * 1.5 * hardness / mining_speed)
+    return 1 + math.ceil(20.0 * 1.5 * hardness / mining_speed - 1e-6)  # tolerate float32 table values
 
 
 def _break_table() -> np.ndarray:

@@ -161,6 +161,7 @@ class VoxelWorld:
         info = {
             "success": success,
             "failure": failure,
+            "episode_step": state.step_count,
             "task_id": t,
             "target_distance": target.distance,
             "target_in_view": target.in_view,
@@ -248,6 +249,7 @@ def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
         spawnable=jnp.stack([p.spawnable for p in pools]),
         tasks=jax.tree.map(jnp.asarray, table),
         success_reward=config.success_reward,
+        has_block_targets=bool((table.target_block >= 0).any()),
         reach_mob=config.reach_mob,
         reach_block=config.reach_block,
         view_distance=config.view_distance,
@@ -260,4 +262,13 @@ def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
     return VoxelWorld(instructions, name), params
 
 
-__all__ = ["VoxelWorld", "WorldConfig", "make"]
+def single_instruction(params: EnvParams, task_id: int) -> EnvParams:
+    """``params`` restricted to one instruction of its task set, for per-instruction evaluation.
+
+    The terrain pools stay; ``info['task_id']`` then reads 0."""
+    if not 0 <= task_id < params.num_tasks:
+        raise ValueError(f"task_id={task_id} out of range; accepted: 0..{params.num_tasks - 1}")
+    return params.replace(tasks=jax.tree.map(lambda x: x[task_id:task_id + 1], params.tasks))
+
+
+__all__ = ["VoxelWorld", "WorldConfig", "make", "single_instruction"]

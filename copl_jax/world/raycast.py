@@ -157,31 +157,22 @@ def crosshair_target(blocks: chex.Array, eye: chex.Array, direction: chex.Array,
     )
 
 
-def line_of_sight(blocks: chex.Array, eye: chex.Array, point: chex.Array, max_dist: float,
-                  target_cell: chex.Array | None = None) -> chex.Array:
-    """True if no opaque cell lies between ``eye`` and ``point`` (the target's own cell excepted)."""
+def clear_sight(blocks: chex.Array, eye: chex.Array, point: chex.Array, max_dist: float,
+                target_cell: chex.Array | None = None, samples_per_block: int = 3) -> chex.Array:
+    """True if no opaque cell lies between ``eye`` and ``point`` (the target's own cell excepted).
+
+    Samples the segment at fixed spacing in one gather instead of an exact traversal: a corner clipped by less than
+    a third of a block can be missed, which is fine for bookkeeping ("is the target in sight") and far cheaper
+    than a sequential scan."""
     delta = point - eye
     dist = jnp.linalg.norm(delta)
-    direction = delta / jnp.maximum(dist, 1e-6)
-    num_steps = int(max_dist * 1.8) + 3
-    cell = jnp.floor(eye).astype(jnp.int32)
-    step = jnp.where(direction >= 0, 1, -1).astype(jnp.int32)
-    safe = jnp.where(jnp.abs(direction) < 1e-9, 1e-9, direction)
-    t_delta = jnp.abs(1.0 / safe)
-    t_max = (cell + (step > 0) - eye) / safe
+    n = int(max_dist * samples_per_block)
+    t = (jnp.arange(n, dtype=jnp.float32) + 0.5) / n  # fractions of the way from the eye to the point
+    pts = eye[None] + t[:, None] * delta[None]
+    cells = jnp.floor(pts).astype(jnp.int32)
     own = jnp.full(3, -7, jnp.int32) if target_cell is None else target_cell
-
-    def visit(carry, _):
-        cell, t_max, t_enter, blocked = carry
-        opaque = BLOCK_OPAQUE[block_at(blocks, cell)] & (t_enter < dist - 1e-3) & ~jnp.all(cell == own)
-        blocked = blocked | opaque
-        axis = jnp.argmin(t_max)
-        one_hot = jnp.arange(3) == axis
-        return (cell + jnp.where(one_hot, step, 0), t_max + jnp.where(one_hot, t_delta, 0.0), t_max[axis],
-                blocked), None
-
-    (_, _, _, blocked), _ = jax.lax.scan(visit, (cell, t_max, jnp.float32(0.0), jnp.bool_(False)), None,
-                                         length=num_steps)
+    before = (t * dist < dist - 1e-3) & ~jnp.all(cells == own, axis=-1)
+    blocked = jnp.any(BLOCK_OPAQUE[block_at(blocks, cells)] & before)
     return ~blocked & (dist <= max_dist)
 
 
@@ -193,7 +184,7 @@ __all__ = [
     "crosshair_target",
     "forward_vector",
     "heading_vector",
-    "line_of_sight",
+    "clear_sight",
     "mob_boxes",
     "mob_ray_distances",
     "ray_box_distance",

@@ -99,6 +99,7 @@ class EnvParams:
     spawnable: chex.Array  # bool[S, P, X, Z]: a mob may start on this column
     tasks: TaskTable
     success_reward: float = struct.field(pytree_node=False, default=100.0)
+    has_block_targets: bool = struct.field(pytree_node=False, default=True)  # any instruction targets a block
     reach_mob: float = struct.field(pytree_node=False, default=3.0)
     reach_block: float = struct.field(pytree_node=False, default=4.5)
     view_distance: float = struct.field(pytree_node=False, default=24.0)

@@ -12,7 +12,7 @@ from flax import struct
 
 from copl_jax.world.blocks import BLOCK, BLOCK_SOLID
 from copl_jax.world.mob_types import MOB_HEIGHT
-from copl_jax.world.raycast import EYE_HEIGHT, forward_vector, line_of_sight, right_vector
+from copl_jax.world.raycast import EYE_HEIGHT, clear_sight, forward_vector, right_vector
 from copl_jax.world.state import EnvParams, WorldState
 
 # Block targets are searched in a window around the agent (the whole grid would cost more than the step).
@@ -44,28 +44,33 @@ def valid_target_mobs(state: WorldState, params: EnvParams) -> chex.Array:
 
 
 def exposed_target_cells(state: WorldState, params: EnvParams, block: chex.Array) -> tuple[chex.Array, chex.Array]:
-    """Cells of ``block`` in the search window with a face open to air (not water): int32[K, 3], bool[K]."""
+    """Cells of ``block`` in the search window with a face open to air (not water): int32[K, 3], bool[K].
+
+    One window one cell larger than the search on every side is sliced from the grid; the neighbour tests are
+    static sub-slices of it (padding the whole grid instead would copy it every step)."""
     r = SEARCH_RADIUS
     lo_y, hi_y = SEARCH_HEIGHT
-    size = jnp.array(state.blocks.shape)
     shape = (2 * r + 1, hi_y - lo_y + 1, 2 * r + 1)
-    win = jnp.array(shape)
+    outer = tuple(min(s + 2, full) for s, full in zip(shape, state.blocks.shape))
+    size = jnp.array(state.blocks.shape)
     feet = jnp.floor(state.agent.pos).astype(jnp.int32)
-    start = jnp.clip(feet - jnp.array([r, -lo_y, r]), 0, size - win)
-    # one air layer around the world, so the neighbour slices below stay inside the padded grid
-    padded = jnp.pad(state.blocks, 1)
-    window = jax.lax.dynamic_slice(padded, start + 1, shape)
+    start = jnp.clip(feet - jnp.array([r + 1, 1 - lo_y, r + 1]), 0, size - jnp.array(outer))
+    window = jax.lax.dynamic_slice(state.blocks, start, outer)
+    inner = tuple(o - 2 for o in outer)
 
-    def open_side(offset):
-        n = jax.lax.dynamic_slice(padded, start + 1 + jnp.array(offset), shape)
+    def sub(offset):
+        return jax.lax.slice(window, tuple(1 + d for d in offset), tuple(1 + d + n for d, n in zip(offset, inner)))
+
+    def open_face(offset):
+        n = sub(offset)
         return ~BLOCK_SOLID[n] & (n != BLOCK["water"])
 
     # a face open to air: above, or on a side (tree trunks are reached from the side)
-    open_above = open_side((0, 1, 0)) | open_side((1, 0, 0)) | open_side((-1, 0, 0)) | open_side((0, 0, 1)) | \
-        open_side((0, 0, -1))
-    match = (window == block) & open_above
-    grid = jnp.stack(jnp.meshgrid(*[jnp.arange(w) for w in shape], indexing="ij"), -1).reshape(-1, 3)
-    return grid + start, match.reshape(-1)
+    exposed = open_face((0, 1, 0)) | open_face((1, 0, 0)) | open_face((-1, 0, 0)) | open_face((0, 0, 1)) | \
+        open_face((0, 0, -1))
+    match = (sub((0, 0, 0)) == block) & exposed
+    grid = jnp.stack(jnp.meshgrid(*[jnp.arange(n) for n in inner], indexing="ij"), -1).reshape(-1, 3)
+    return grid + start + 1, match.reshape(-1)
 
 
 def nearest_target(state: WorldState, params: EnvParams) -> TargetQuery:
@@ -79,17 +84,20 @@ def nearest_target(state: WorldState, params: EnvParams) -> TargetQuery:
     best_mob = jnp.argmin(mob_d)
 
     block = params.tasks.target_block[state.task_id]
-    cells, match = exposed_target_cells(state, params, block)
-    cell_centres = cells.astype(jnp.float32) + 0.5
-    block_d = jnp.where(match & (block >= 0), jnp.linalg.norm(cell_centres - eye, axis=-1), jnp.inf)
+    if params.has_block_targets:
+        cells, match = exposed_target_cells(state, params, block)
+        cell_centres = cells.astype(jnp.float32) + 0.5
+        block_d = jnp.where(match & (block >= 0), jnp.linalg.norm(cell_centres - eye, axis=-1), jnp.inf)
+    else:  # no instruction of this task set has a block target: skip the window search
+        cells, cell_centres, block_d = jnp.full((1, 3), -1, jnp.int32), jnp.zeros((1, 3)), jnp.full((1,), jnp.inf)
     best_cell = jnp.argmin(block_d)
 
     use_mob = mob_d[best_mob] <= block_d[best_cell]
     distance = jnp.minimum(mob_d[best_mob], block_d[best_cell])
     point = jnp.where(use_mob, centres[best_mob], cell_centres[best_cell])
     cell = jnp.where(use_mob, jnp.full(3, -1, jnp.int32), cells[best_cell])
-    visible = in_frustum(state, params, point) & line_of_sight(state.blocks, eye, point, params.view_distance,
-                                                              target_cell=cell)
+    visible = in_frustum(state, params, point) & clear_sight(state.blocks, eye, point, params.view_distance,
+                                                             target_cell=cell)
     exists = jnp.isfinite(distance)
     return TargetQuery(
         point=point,

@@ -1,0 +1,70 @@
+"""Env-only throughput: copl_jax's world (no rendering, auto-reset, random policy) next to Craftax-Classic-Symbolic.
+
+    python benchmarks/bench_world.py [--envs 64] [--steps 500] [--repeats 5]
+
+Both run as one jitted ``lax.scan`` over vmapped steps in the same process, interleaved, so the ratio holds on a
+noisy machine. Writes benchmarks/results/world.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import jax  # noqa: E402
+
+from common import machine, random_rollout, steps_per_second, uniform_multidiscrete, write_results  # noqa: E402
+from copl_jax.world import ACTION_DIMS, make  # noqa: E402
+
+
+def craftax_rollout(num_envs, num_steps, name="Craftax-Classic-Symbolic-v1"):
+    from craftax.craftax_env import make_craftax_env_from_name
+
+    env = make_craftax_env_from_name(name, auto_reset=True)
+    params = env.default_params
+    n_actions = env.action_space(params).n
+
+    def sampler(keys):
+        return jax.vmap(lambda k: jax.random.randint(k, (), 0, n_actions))(keys)
+
+    return random_rollout(env, params, num_envs, num_steps, sampler)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", type=int, default=64)
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--task", default="hunting")
+    args = parser.parse_args()
+
+    env, params = make(args.task)
+    ours = random_rollout(env, params, args.envs, args.steps, uniform_multidiscrete(ACTION_DIMS))
+    theirs = craftax_rollout(args.envs, args.steps)
+    rows = {}
+    for label, fn in (("copl_jax world", ours), ("Craftax-Classic-Symbolic", theirs)):
+        rows[label] = steps_per_second(fn, args.envs, args.steps, args.repeats)
+    ratio = rows["copl_jax world"]["steps_per_s"] / rows["Craftax-Classic-Symbolic"]["steps_per_s"]
+    lines = [
+        f"# Env-only throughput ({args.envs} envs, random policy, auto-reset, task {args.task})",
+        "",
+        f"Machine: {machine()}. Command: `python benchmarks/bench_world.py --envs {args.envs} --steps {args.steps} "
+        f"--repeats {args.repeats}`",
+        "",
+        "| env | steps/s (median) | runs | first call (compile) s |",
+        "|---|---|---|---|",
+    ]
+    for label, r in rows.items():
+        runs = ", ".join(f"{x:,.0f}" for x in r["runs"])
+        lines.append(f"| {label} | {r['steps_per_s']:,.0f} | {runs} | {r['first_call_s']:.1f} |")
+    lines += ["", f"Ratio copl_jax / Craftax-Classic-Symbolic: **{ratio:.1f}x** (goal >= 10x)", ""]
+    md = "\n".join(lines)
+    print(md)
+    write_results("world", {"machine": machine(), "args": vars(args), "results": rows, "ratio": ratio}, md)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""Shared timing helpers for the benchmarks: jitted random-policy scans, medians, result files."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def machine() -> str:
+    """One line naming the machine the figures came from."""
+    dev = jax.devices()[0]
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__} on {dev.platform}"
+
+
+def random_rollout(env, params, num_envs: int, num_steps: int, action_sampler):
+    """A jitted function (key) -> final states that runs ``num_steps`` auto-resetting steps of ``num_envs`` envs."""
+
+    def run(key):
+        keys = jax.random.split(key, num_envs)
+        _, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+
+        def body(state, k):
+            k_act, k_step = jax.random.split(k)
+            actions = action_sampler(jax.random.split(k_act, num_envs))
+            _, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                jax.random.split(k_step, num_envs), state, actions, params)
+            return state, reward.sum()
+
+        state, rewards = jax.lax.scan(body, state, jax.random.split(key, num_steps))
+        return rewards.sum()
+
+    return jax.jit(run)
+
+
+def steps_per_second(fn, num_envs: int, num_steps: int, repeats: int = 3) -> dict:
+    """Compile ``fn`` then time it ``repeats`` times; env steps/s as the median and every run."""
+    key = jax.random.PRNGKey(0)
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(key))
+    compile_s = time.perf_counter() - t0
+    rates = []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(jax.random.PRNGKey(r + 1)))
+        rates.append(num_envs * num_steps / (time.perf_counter() - t0))
+    return {"steps_per_s": statistics.median(rates), "runs": rates, "first_call_s": compile_s}
+
+
+def write_results(name: str, payload: dict, markdown: str) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / f"{name}.json").write_text(json.dumps(payload, indent=2))
+    (RESULTS / f"{name}.md").write_text(markdown)
+
+
+def uniform_multidiscrete(dims):
+    """Action sampler for MultiDiscrete ``dims``: keys[B] -> int32[B, len(dims)]."""
+
+    def sample(keys):
+        def one(k):
+            ks = jax.random.split(k, len(dims))
+            return jnp.stack([jax.random.randint(ks[i], (), 0, d) for i, d in enumerate(dims)])
+
+        return jax.vmap(one)(keys)
+
+    return sample
