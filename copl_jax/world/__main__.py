@@ -1,0 +1,75 @@
+"""Play the privileged expert (or a random policy) on a task and report success and speed.
+
+    python -m copl_jax.world task=hunting episodes=64 policy=expert
+
+Arguments are ``key=value`` pairs: task (one of copl_jax.world.TASKS), episodes, policy (expert | random), seed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from copl_jax.world import TASKS, expert, make
+
+DEFAULTS = {"task": "hunting", "episodes": "64", "policy": "expert", "seed": "0"}
+POLICIES = {"expert": expert.act, "random": expert.random_act}
+
+
+def parse(argv: list[str]) -> dict[str, str]:
+    args = dict(DEFAULTS)
+    for a in argv:
+        key, sep, value = a.partition("=")
+        if not sep or key not in DEFAULTS:
+            raise SystemExit(f"bad argument {a!r}; accepted: {', '.join(k + '=...' for k in DEFAULTS)}")
+        args[key] = value
+    if args["task"] not in TASKS:
+        raise SystemExit(f"unknown task {args['task']!r}; accepted: {', '.join(sorted(TASKS))}")
+    if args["policy"] not in POLICIES:
+        raise SystemExit(f"unknown policy {args['policy']!r}; accepted: {', '.join(POLICIES)}")
+    return args
+
+
+def main(argv: list[str]) -> None:
+    args = parse(argv)
+    env, params = make(args["task"])
+    policy = POLICIES[args["policy"]]
+    episodes = int(args["episodes"])
+    steps = int(params.tasks.max_steps.max())
+
+    def run(key):
+        _, state = env.reset(key, params)
+
+        def body(carry, k):
+            state, done, success = carry
+            k_act, k_step = jax.random.split(k)
+            _, state, _, terminated, truncated, info = env.step(k_step, state, policy(k_act, state, params), params)
+            success = success | (~done & info["success"])
+            return (state, done | terminated | truncated, success), info["task_id"]
+
+        init = (state, jnp.bool_(False), jnp.bool_(False))
+        (_, _, success), task_ids = jax.lax.scan(body, init, jax.random.split(key, steps))
+        return success, task_ids[0]
+
+    run = jax.jit(jax.vmap(run))
+    keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), episodes)
+    t0 = time.perf_counter()
+    jax.block_until_ready(run(keys))
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    success, task_ids = map(np.asarray, jax.block_until_ready(run(keys)))
+    elapsed = time.perf_counter() - t0
+    print(f"{args['policy']} on {args['task']}: {episodes} episodes, success {success.mean():.1%} "
+          f"({episodes * steps / elapsed:,.0f} env steps/s after {compile_s:.0f} s of compilation)")
+    for i, ins in enumerate(env.instructions):
+        mask = task_ids == i
+        if mask.any():
+            print(f"  {ins.text:24s} {success[mask].mean():6.1%} of {mask.sum()}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

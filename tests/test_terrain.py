@@ -1,0 +1,61 @@
+"""Seeded terrain: each biome has what its tasks need, starts are on free land, the same seed gives the same world."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from copl_jax.world.blocks import BIOME, BLOCK
+from copl_jax.world.terrain import SPAWN_MARGIN, generate_pool
+
+SHAPE = (40, 24, 40)
+
+
+@pytest.fixture(scope="module", params=list(BIOME))
+def pool(request):
+    biome = request.param
+    return biome, jax.tree.map(np.asarray, generate_pool(jax.random.PRNGKey(3), BIOME[biome], SHAPE, 3))
+
+
+def counts(blocks):
+    return np.bincount(blocks.ravel(), minlength=len(BLOCK))
+
+
+def test_biome_content(pool):
+    biome, t = pool
+    c = counts(t.blocks) / t.blocks.shape[0]
+    columns = SHAPE[0] * SHAPE[2]
+    assert c[BLOCK["bedrock"]] == columns  # one full bedrock floor per world
+    if biome == "river":
+        assert c[BLOCK["water"]] > 2 * 4 * SHAPE[2] * 0.8  # a 2-deep channel at least 4 wide along the world
+        assert c[BLOCK["sand"]] > 0 and c[BLOCK["dirt"]] > 0
+    else:
+        assert c[BLOCK["water"]] == 0
+    if biome == "forest":
+        assert c[BLOCK["log"]] > 60 and c[BLOCK["leaves"]] > 600 and c[BLOCK["red_mushroom"]] > 0
+    if biome == "flower_forest":
+        assert c[BLOCK["red_flower"]] > 0.02 * columns and c[BLOCK["log"]] > 30
+    if biome == "plains":
+        assert c[BLOCK["tall_grass"]] > 0.05 * columns and c[BLOCK["log"]] < c[BLOCK["tall_grass"]]
+
+
+def test_start_columns_are_free_land_near_the_centre(pool):
+    _, t = pool
+    for w in range(t.blocks.shape[0]):
+        for x, z in t.spawn_columns[w]:
+            g = t.ground_height[w, x, z]
+            assert SPAWN_MARGIN <= x < SHAPE[0] - SPAWN_MARGIN and SPAWN_MARGIN <= z < SHAPE[2] - SPAWN_MARGIN
+            below, feet, head = t.blocks[w, x, g - 1, z], t.blocks[w, x, g, z], t.blocks[w, x, g + 1, z]
+            assert below in (BLOCK["grass"], BLOCK["dirt"], BLOCK["sand"])
+            assert feet not in (BLOCK["log"], BLOCK["leaves"], BLOCK["water"])
+            assert head not in (BLOCK["log"], BLOCK["leaves"], BLOCK["water"])
+
+
+def test_same_seed_same_world_other_seed_other_world():
+    a = generate_pool(jax.random.PRNGKey(5), BIOME["plains"], SHAPE, 2)
+    b = generate_pool(jax.random.PRNGKey(5), BIOME["plains"], SHAPE, 2)
+    c = generate_pool(jax.random.PRNGKey(6), BIOME["plains"], SHAPE, 2)
+    assert np.array_equal(a.blocks, b.blocks)
+    assert not np.array_equal(a.blocks, c.blocks)
+    assert not np.array_equal(a.blocks[0], a.blocks[1])  # worlds of one pool differ
