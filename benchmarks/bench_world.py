@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
 
-from common import machine, random_rollout, steps_per_second, uniform_multidiscrete, write_results  # noqa: E402
+from common import interleaved_rates, machine, random_rollout, uniform_multidiscrete, write_results  # noqa: E402
 from copl_jax.world import ACTION_DIMS, make  # noqa: E402
 
 
@@ -44,9 +44,8 @@ def main():
     env, params = make(args.task)
     ours = random_rollout(env, params, args.envs, args.steps, uniform_multidiscrete(ACTION_DIMS))
     theirs = craftax_rollout(args.envs, args.steps)
-    rows = {}
-    for label, fn in (("copl_jax world", ours), ("Craftax-Classic-Symbolic", theirs)):
-        rows[label] = steps_per_second(fn, args.envs, args.steps, args.repeats)
+    rows = interleaved_rates({"copl_jax world": ours, "Craftax-Classic-Symbolic": theirs}, args.envs, args.steps,
+                             args.repeats)
     ratio = rows["copl_jax world"]["steps_per_s"] / rows["Craftax-Classic-Symbolic"]["steps_per_s"]
     lines = [
         f"# Env-only throughput ({args.envs} envs, random policy, auto-reset, task {args.task})",

@@ -41,18 +41,23 @@ def random_rollout(env, params, num_envs: int, num_steps: int, action_sampler):
     return jax.jit(run)
 
 
-def steps_per_second(fn, num_envs: int, num_steps: int, repeats: int = 3) -> dict:
-    """Compile ``fn`` then time it ``repeats`` times; env steps/s as the median and every run."""
-    key = jax.random.PRNGKey(0)
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(key))
-    compile_s = time.perf_counter() - t0
-    rates = []
-    for r in range(repeats):
+def interleaved_rates(fns: dict, num_envs: dict | int, num_steps: int, repeats: int = 3) -> dict:
+    """Compile every rollout in ``fns``, then time them in turn ``repeats`` times (A B A B ...), so that a busy
+    machine slows all of them alike. Returns per label: median env steps/s, every run, first-call seconds."""
+    envs = num_envs if isinstance(num_envs, dict) else {label: num_envs for label in fns}
+    out = {}
+    for label, fn in fns.items():
         t0 = time.perf_counter()
-        jax.block_until_ready(fn(jax.random.PRNGKey(r + 1)))
-        rates.append(num_envs * num_steps / (time.perf_counter() - t0))
-    return {"steps_per_s": statistics.median(rates), "runs": rates, "first_call_s": compile_s}
+        jax.block_until_ready(fn(jax.random.PRNGKey(0)))
+        out[label] = {"first_call_s": time.perf_counter() - t0, "runs": []}
+    for r in range(repeats):
+        for label, fn in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(jax.random.PRNGKey(r + 1)))
+            out[label]["runs"].append(envs[label] * num_steps / (time.perf_counter() - t0))
+    for label in fns:
+        out[label]["steps_per_s"] = statistics.median(out[label]["runs"])
+    return out
 
 
 def write_results(name: str, payload: dict, markdown: str) -> None:
