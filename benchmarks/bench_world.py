@@ -38,20 +38,23 @@ def main():
     parser.add_argument("--envs", type=int, default=64)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--task", default="hunting")
+    parser.add_argument("--tasks", default="hunting,harvest", help="copl_jax task sets, comma-separated")
     args = parser.parse_args()
 
-    env, params = make(args.task)
-    ours = random_rollout(env, params, args.envs, args.steps, uniform_multidiscrete(ACTION_DIMS))
-    theirs = craftax_rollout(args.envs, args.steps)
-    rows = interleaved_rates({"copl_jax world": ours, "Craftax-Classic-Symbolic": theirs}, args.envs, args.steps,
-                             args.repeats)
-    ratio = rows["copl_jax world"]["steps_per_s"] / rows["Craftax-Classic-Symbolic"]["steps_per_s"]
+    fns = {}
+    for task in args.tasks.split(","):
+        env, params = make(task)
+        fns[f"copl_jax world, {task}"] = random_rollout(env, params, args.envs, args.steps,
+                                                        uniform_multidiscrete(ACTION_DIMS))
+    fns["Craftax-Classic-Symbolic"] = craftax_rollout(args.envs, args.steps)
+    rows = interleaved_rates(fns, args.envs, args.steps, args.repeats)
+    base = rows["Craftax-Classic-Symbolic"]["steps_per_s"]
+    ratios = {label: r["steps_per_s"] / base for label, r in rows.items() if label.startswith("copl_jax")}
     lines = [
-        f"# Env-only throughput ({args.envs} envs, random policy, auto-reset, task {args.task})",
+        f"# Env-only throughput ({args.envs} envs, random policy, auto-reset, no rendering)",
         "",
         f"Machine: {machine()}. Command: `python benchmarks/bench_world.py --envs {args.envs} --steps {args.steps} "
-        f"--repeats {args.repeats}`",
+        f"--repeats {args.repeats} --tasks {args.tasks}`",
         "",
         "| env | steps/s (median) | runs | first call (compile) s |",
         "|---|---|---|---|",
@@ -59,10 +62,12 @@ def main():
     for label, r in rows.items():
         runs = ", ".join(f"{x:,.0f}" for x in r["runs"])
         lines.append(f"| {label} | {r['steps_per_s']:,.0f} | {runs} | {r['first_call_s']:.1f} |")
-    lines += ["", f"Ratio copl_jax / Craftax-Classic-Symbolic: **{ratio:.1f}x** (goal >= 10x)", ""]
-    md = "\n".join(lines)
+    lines.append("")
+    lines += [f"Ratio {label} / Craftax-Classic-Symbolic: **{ratio:.1f}x** (goal >= 10x)" for label, ratio in
+              ratios.items()]
+    md = "\n".join(lines) + "\n"
     print(md)
-    write_results("world", {"machine": machine(), "args": vars(args), "results": rows, "ratio": ratio}, md)
+    write_results("world", {"machine": machine(), "args": vars(args), "results": rows, "ratios": ratios}, md)
 
 
 if __name__ == "__main__":
