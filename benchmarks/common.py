@@ -21,8 +21,15 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__} on {dev.platform}"
 
 
-def random_rollout(env, params, num_envs: int, num_steps: int, action_sampler):
-    """A jitted function (key) -> final states that runs ``num_steps`` auto-resetting steps of ``num_envs`` envs."""
+def _checksum(obs) -> jax.Array:
+    """A scalar that depends on every observation leaf, so XLA cannot drop the work that made them."""
+    return sum(jnp.sum(leaf.astype(jnp.float32)) for leaf in jax.tree.leaves(obs))
+
+
+def random_rollout(env, params, num_envs: int, num_steps: int, action_sampler, consume_obs: bool = False):
+    """A jitted function (key) -> scalar that runs ``num_steps`` auto-resetting steps of ``num_envs`` envs.
+
+    With ``consume_obs`` every observation feeds the result (pixels must be rendered, as a policy would need)."""
 
     def run(key):
         keys = jax.random.split(key, num_envs)
@@ -31,9 +38,9 @@ def random_rollout(env, params, num_envs: int, num_steps: int, action_sampler):
         def body(state, k):
             k_act, k_step = jax.random.split(k)
             actions = action_sampler(jax.random.split(k_act, num_envs))
-            _, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+            obs, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
                 jax.random.split(k_step, num_envs), state, actions, params)
-            return state, reward.sum()
+            return state, reward.sum() + (_checksum(obs) if consume_obs else 0.0)
 
         state, rewards = jax.lax.scan(body, state, jax.random.split(key, num_steps))
         return rewards.sum()

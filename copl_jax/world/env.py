@@ -208,8 +208,8 @@ class WorldConfig:
     max_mobs: int = 8
     seed: int = 0  # seeds the terrain pool
     render: bool = False
-    image_height: int = 80
-    image_width: int = 128
+    image_height: int = 40
+    image_width: int = 64
     vertical_fov: float = 70.0
     view_distance: float = 24.0
     reach_mob: float = 3.0

@@ -105,8 +105,8 @@ class EnvParams:
     view_distance: float = struct.field(pytree_node=False, default=24.0)
     pickup_delay: int = struct.field(pytree_node=False, default=5)
     render: bool = struct.field(pytree_node=False, default=False)
-    image_height: int = struct.field(pytree_node=False, default=80)
-    image_width: int = struct.field(pytree_node=False, default=128)
+    image_height: int = struct.field(pytree_node=False, default=40)
+    image_width: int = struct.field(pytree_node=False, default=64)
     vertical_fov: float = struct.field(pytree_node=False, default=70.0)
 
     @property
