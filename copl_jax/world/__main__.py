@@ -15,18 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from copl_jax.world import TASKS, expert, make
+from copl_jax.world.cli import parse_key_values
 
 DEFAULTS = {"task": "hunting", "episodes": "64", "policy": "expert", "seed": "0"}
 POLICIES = {"expert": expert.act, "random": expert.random_act}
 
 
 def parse(argv: list[str]) -> dict[str, str]:
-    args = dict(DEFAULTS)
-    for a in argv:
-        key, sep, value = a.partition("=")
-        if not sep or key not in DEFAULTS:
-            raise SystemExit(f"bad argument {a!r}; accepted: {', '.join(k + '=...' for k in DEFAULTS)}")
-        args[key] = value
+    args = parse_key_values(argv, DEFAULTS)
     if args["task"] not in TASKS:
         raise SystemExit(f"unknown task {args['task']!r}; accepted: {', '.join(sorted(TASKS))}")
     if args["policy"] not in POLICIES:

@@ -19,6 +19,7 @@ import numpy as np
 from PIL import Image
 
 from copl_jax.world import TASKS, expert, make
+from copl_jax.world.cli import parse_key_values
 from copl_jax.world.blocks import BIOME, BIOME_NAMES
 from copl_jax.world.classes import NUM_CLASSES
 from copl_jax.world.mob_types import MOB_NAMES
@@ -99,12 +100,7 @@ def gallery(kind: str, overrides: dict) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def main(argv: list[str]) -> None:
-    args = dict(DEFAULTS)
-    for a in argv:
-        key, sep, value = a.partition("=")
-        if not sep or key not in DEFAULTS:
-            raise SystemExit(f"bad argument {a!r}; accepted: {', '.join(k + '=...' for k in DEFAULTS)}")
-        args[key] = value
+    args = parse_key_values(argv, DEFAULTS)
     if args["gallery"] and args["gallery"] not in GALLERIES:
         raise SystemExit(f"unknown gallery {args['gallery']!r}; accepted: {', '.join(GALLERIES)}")
     if not args["gallery"] and args["task"] not in TASKS:
