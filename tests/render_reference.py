@@ -2,8 +2,8 @@
 
 It shares the renderer's *data* (box models, sprite masks, which blocks stop rays) but none of its algorithms:
 rays come from the camera conventions written out again, voxels are walked cell by cell with the textbook 3-D
-Amanatides-Woo DDA until the view distance, every plant cell's crossed quads are tested, and every box of every
-live animal and drop is slab-tested. No columns, bit masks, stop budgets, crops or screen tiles.
+Amanatides-Woo DDA until the view distance, every plant cell's picture is tested, and every box of every live
+animal and drop is slab-tested. No column words, packed records, crops or screen tiles.
 """
 
 from __future__ import annotations
@@ -51,25 +51,23 @@ def slab(origin, d, lo, hi):
 
 
 def sprite(block: int, cell, origin, d):
-    """Nearest hit on the two crossed quads of the plant in ``cell``, or None."""
-    cx, cy, cz = cell
-    best = None
-    quads = (((cx - cz) - (origin[0] - origin[2]), d[0] - d[2], False),
-             ((cx + cz + 1) - (origin[0] + origin[2]), d[0] + d[2], True))
-    for num, den, mirror in quads:
-        if abs(den) < 1e-7:
-            continue
-        t = num / den
-        u = origin[0] + d[0] * t - cx
-        v = origin[1] + d[1] * t - cy
-        if not (t > 0 and 0 <= u <= 1 and 0 <= v < 1):
-            continue
-        c = min(int(u * R.SPRITE), R.SPRITE - 1)
-        c = R.SPRITE - 1 - c if mirror else c
-        r = min(R.SPRITE - 1 - int(v * R.SPRITE), R.SPRITE - 1)
-        if R.SPRITE_MASK[block, r, c] and (best is None or t < best):
-            best = t
-    return best
+    """Hit distance on the plant picture in ``cell``, or None. The picture stands on the cell's vertical centre line
+    and faces the ray: it is hit where the ray passes closest to that line, at horizontal offset u to the right."""
+    centre = np.array([cell[0] + 0.5, cell[2] + 0.5])
+    horizontal = np.array([d[0], d[2]])
+    length = np.linalg.norm(horizontal)
+    if length < 1e-3:
+        return None
+    to_centre = centre - np.array([origin[0], origin[2]])
+    t = (to_centre @ horizontal) / length**2
+    right = np.array([-horizontal[1], horizontal[0]]) / length  # the viewer's right, in (x, z)
+    u = -(to_centre @ right)  # where the ray passes, to the right of the centre line
+    v = origin[1] + d[1] * t - cell[1]
+    if not (t > 0 and abs(u) < 0.5 and 0 <= v < 1):
+        return None
+    c = math.floor((u + 0.5) * R.SPRITE)
+    r = R.SPRITE - 1 - math.floor(v * R.SPRITE)
+    return t if R.SPRITE_MASK[block, r, c] else None
 
 
 def voxel_hit(blocks, origin, d, view: float, underwater: bool):

@@ -1,22 +1,25 @@
 """First-person renderer: RGB and per-pixel class ids (segmentation) of what the agent sees.
 
 ``render(state, params) -> (rgb uint8[H, W, 3], seg int32[H, W])`` is pure and jittable; vmap it over environments.
+``render_view`` renders any eye and angles and also returns the depth.
 
 Pipeline (docs/renderer.md has the reasons and the measurements):
 
 1. **Camera.** A pinhole at the agent's eyes (feet + ``EYE_HEIGHT``) with Minecraft's yaw/pitch conventions.
-2. **Voxels.** Every ray walks the (x, z) *columns* it crosses (a 2-D Amanatides-Woo DDA with a fixed step count). A
-   column is one ``uint32`` whose bit ``y`` says "this cell stops rays" (opaque blocks, water, plants), so one
-   visit tests the whole y-range the ray spans inside that column with bit arithmetic and one gather; that is what
-   makes the pass cheap on a CPU, where gathers dominate. The first ``_STOPS`` stops of each ray are recorded and
-   resolved afterwards: an opaque cell ends the ray, a plant cell ends it only where its cross sprite is opaque.
-3. **Objects.** Mobs are sets of boxes in the animal's own frame (rotated about y by its heading); dropped items are
-   small cubes. The screen is cut into tiles, each tile keeps the ``_TILE_OBJECTS`` nearest objects whose projected
-   bounding box touches it, and each pixel slab-tests the boxes of its tile's objects only.
-4. **Composite.** The nearer of voxel and object hit wins per pixel (occlusion both ways); textures, face shading,
-   fog toward the sky colour and a sky gradient give the colour; the class ids give ``seg``.
+2. **Voxels.** Each ray walks the (x, z) *columns* it crosses: a 2-D Amanatides-Woo DDA with a fixed step budget,
+   in bands of image rows that stop once all their rays are done. A column is one ``uint32`` (worlds up to
+   ``_PACKED_HEIGHT`` tall): bit y says "cell y is opaque" (water included), the top bits hold the column's plant.
+   One gather and a few bit operations test the whole y-range the ray spans in the column, and the plant is a
+   picture on a billboard through the cell's centre line that faces the ray, met at the closest approach.
+3. **Objects.** Animals are boxes in their own frame (rotated about y by the heading); dropped items are small
+   cubes. The screen is cut into tiles, each keeping its ``_TILE_OBJECTS`` nearest objects whose projected bounding
+   box touches it; each pixel slab-tests those objects' boxes only.
+4. **Composite.** The nearer of the voxel and the object hit wins per pixel (occlusion both ways); procedural
+   textures, Minecraft's face light, fog toward the sky and a sky gradient give the colour, class ids give ``seg``.
 
-Worlds up to 32 blocks tall take the fast path (one word per column); taller worlds use two words per visit.
+Everything runs in float32 with static shapes. XLA:CPU recomputes an expensive elementwise producer inside every
+consumer, so each stage packs its result into one uint32 (or float32) per pixel and is computed once behind a
+loop boundary (``_materialize``).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from jax import lax
 from copl_jax.world import blocks as _blocks
 from copl_jax.world import classes as _classes
 from copl_jax.world import mob_types as _mob_types
-from copl_jax.world.blocks import BLOCK, ITEM_NAMES, NUM_BLOCKS, NUM_ITEMS
+from copl_jax.world.blocks import BLOCK, BLOCK_NAMES, ITEM_NAMES, NUM_BLOCKS, NUM_ITEMS
 from copl_jax.world.classes import ITEM_CLASS, SKY_CLASS
 from copl_jax.world.mob_types import MOB, MOB_NAMES, NUM_MOB_KINDS
 from copl_jax.world.raycast import EYE_HEIGHT
@@ -51,11 +54,10 @@ MOB_COLOUR = np.asarray(_mob_types.MOB_COLOUR)
 # ----------------------------------------------------------------------------------------------------------------
 # Tuning knobs (docs/renderer.md): cost grows with each, quality shortcuts shrink with each.
 # ----------------------------------------------------------------------------------------------------------------
-_STOPS = 3  # cells recorded per ray; a ray passing more plant cells than this (missing their sprites) ends there
 _UNROLL = 4  # DDA steps fused per loop iteration: XLA:CPU emits slow code for fusions with many gathers
-_ROW_CHUNK = 0  # image rows traced together (0: all); smaller chunks keep the DDA state in cache
-_EARLY_EXIT = False  # stop a chunk's DDA once all its rays are done
-_TILE_OBJECTS = 2  # objects tested per screen tile; a third object overlapping the same tile is not drawn there
+_CHUNK_RAYS = 512  # rays per environment traced together: small enough to stay in cache, and a chunk stops as
+_EARLY_EXIT = True  # soon as all its rays are done (rows looking at the ground finish after a few columns)
+_TILE_OBJECTS = 3  # objects tested per screen tile; a fourth object overlapping the same tile is not drawn there
 _NEAR = 0.05  # objects closer than this to the eye plane get a whole-screen bounding rectangle
 _BIG = 1e30  # "never" for ray parameters of axis-parallel rays
 _FAR_BOX = 1e4  # where unused box slots sit (beyond any view distance)
@@ -73,9 +75,8 @@ SHADE_TOP, SHADE_BOTTOM, SHADE_X, SHADE_Z = 1.0, 0.5, 0.6, 0.8
 
 RENDER_OPAQUE = BLOCK_OPAQUE.copy()
 RENDER_OPAQUE[BLOCK["water"]] = True  # water is an opaque blue surface (unless the eyes are in it)
-_STOP = RENDER_OPAQUE | BLOCK_CROSS_PLANT
 assert NUM_BLOCKS <= 32, "block-id bit sets are uint32"
-_STOP_BITS = int(sum(1 << b for b in range(NUM_BLOCKS) if _STOP[b]))
+_OPAQUE_BITS = int(sum(1 << b for b in range(NUM_BLOCKS) if RENDER_OPAQUE[b]))
 _WATER_BIT = 1 << BLOCK["water"]
 
 
@@ -136,7 +137,7 @@ def _block_textures() -> np.ndarray:
             faces[FACE_TOP] = wood
             faces[FACE_BOTTOM] = wood.copy()
         elif name == "leaves":
-            for i, f in enumerate(faces):
+            for f in faces:
                 f[:] = _noisy(base, rng, 0.22)
                 holes = rng.uniform(size=(TEX, TEX)) < 0.22
                 f[holes] *= 0.45
@@ -153,58 +154,76 @@ def _block_textures() -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Plant sprites: two crossed vertical quads per plant cell (as Minecraft draws them), SPRITE x SPRITE texels with a
-# cut-out mask. Row 0 is the top of the cell.
+# Plant sprites: a SPRITE x SPRITE cut-out picture on a vertical billboard through the cell's centre line that turns
+# to face each ray, so one closest-approach test per column visit draws the plant (row 0 is the top of the cell).
+# The silhouettes are formulas of the texel, evaluated the same way by the tracer (JAX) and the tables (NumPy).
 # ----------------------------------------------------------------------------------------------------------------
 SPRITE = 16
-_STEM = (45, 115, 35)
+PLANT_NAMES = tuple(n for n in BLOCK_NAMES if BLOCK_CROSS_PLANT[BLOCK[n]])
+PLANT_KIND = np.zeros(NUM_BLOCKS, np.int32)  # block id -> plant kind (0: not a plant)
+for _k, _n in enumerate(PLANT_NAMES):
+    PLANT_KIND[BLOCK[_n]] = _k + 1
+assert len(PLANT_NAMES) <= 7, "plant kinds are 3 bits of a column word"
+_GRASS_KIND, _MUSHROOM_KIND = PLANT_KIND[BLOCK["tall_grass"]], PLANT_KIND[BLOCK["red_mushroom"]]
 
 
-def _flower(petal, centre) -> tuple[np.ndarray, np.ndarray]:
-    mask = np.zeros((SPRITE, SPRITE), bool)
-    rgb = np.zeros((SPRITE, SPRITE, 3), np.float32)
-    stem = np.asarray(_STEM, np.float32) / 255
-    mask[7:16, 7:9] = True
-    rgb[7:16, 7:9] = stem
-    for r, c0, c1 in ((11, 4, 7), (12, 5, 7), (10, 9, 12), (11, 9, 11)):  # two leaves
-        mask[r, c0:c1] = True
-        rgb[r, c0:c1] = stem * 1.1
-    rr, cc = np.mgrid[0:SPRITE, 0:SPRITE]
-    head = (np.abs(rr - 4.5) + np.abs(cc - 7.5)) <= 4.0
-    mask |= head
-    rgb[head] = np.asarray(petal, np.float32) / 255
-    rgb[head & (np.abs(rr - 4.5) + np.abs(cc - 7.5) >= 3.5)] *= 0.8  # darker rim
-    mid = (np.abs(rr - 4.5) <= 1) & (np.abs(cc - 7.5) <= 1)
-    rgb[mid] = np.asarray(centre, np.float32) / 255
-    return mask, rgb
+def _grass_blades() -> tuple[int, int]:
+    """Blade height (4 bits) per texel column of the tall-grass tuft, columns 0-7 and 8-15 in two words."""
+    rng = _rng("tall_grass_sprite")
+    heights = [int(rng.integers(5, 14)) if 0 < c < SPRITE - 1 and rng.uniform() < 0.75 else 0 for c in range(SPRITE)]
+    return tuple(sum(h << (4 * i) for i, h in enumerate(heights[k : k + 8])) for k in (0, 8))
+
+
+_GRASS_LO, _GRASS_HI = _grass_blades()
+
+
+def sprite_mask(kind, r, c, xp=np):
+    """Whether texel (row r, column c) of plant ``kind`` is drawn; integer arrays of NumPy (xp=np) or JAX (xp=jnp).
+    Shapes are symmetric about the centre line (|2c - 15| is the distance from it in half texels) to stay cheap:
+    the tracer evaluates this once per column visit."""
+    ac = xp.abs(2 * c - 15)
+    stem = (ac <= 1) & (r >= 7)
+    leaves = ((r == 10) & (ac <= 7)) | ((r == 11) & (ac <= 5))
+    head = (xp.abs(2 * r - 9) + ac) <= 8
+    flower = stem | leaves | head
+    word = xp.where(c < 8, xp.asarray(_GRASS_LO, xp.uint32), xp.asarray(_GRASS_HI, xp.uint32))
+    blade = ((word >> (4 * (c & 7)).astype(xp.uint32)) & xp.asarray(15, xp.uint32)).astype(xp.int32)
+    grass = r >= SPRITE - blade
+    cap = (r >= 5) & (r <= 9) & (ac <= xp.minimum(2 * r - 5, 9))
+    mushroom = ((ac <= 3) & (r >= 10)) | cap
+    shape = xp.where(kind == _GRASS_KIND, grass, xp.where(kind == _MUSHROOM_KIND, mushroom, flower))
+    return (kind > 0) & shape
 
 
 def _plant_sprites() -> tuple[np.ndarray, np.ndarray]:
     """bool[NUM_BLOCKS, SPRITE, SPRITE] cut-out masks and float32[NUM_BLOCKS, SPRITE, SPRITE, 3] colours."""
-    masks = np.zeros((NUM_BLOCKS, SPRITE, SPRITE), bool)
+    rr, cc = np.mgrid[0:SPRITE, 0:SPRITE]
+    masks = np.stack([sprite_mask(np.full_like(rr, PLANT_KIND[b]), rr, cc) for b in range(NUM_BLOCKS)])
     rgbs = np.zeros((NUM_BLOCKS, SPRITE, SPRITE, 3), np.float32)
-    yellow, orange = (250, 215, 40), (230, 140, 30)
-    for name in ("red_flower", "blue_flower", "white_flower", "yellow_flower"):
+    stem = np.asarray((45, 115, 35), np.float32) / 255
+    head = (np.abs(2 * rr - 9) + np.abs(2 * cc - 15)) <= 8
+    rim = head & ((np.abs(2 * rr - 9) + np.abs(2 * cc - 15)) >= 7)
+    mid = (np.abs(rr - 4.5) <= 1) & (np.abs(cc - 7.5) <= 1)
+    leaves = ((rr == 10) & (np.abs(2 * cc - 15) <= 7)) | ((rr == 11) & (np.abs(2 * cc - 15) <= 5))
+    for name in PLANT_NAMES:
         b = BLOCK[name]
-        masks[b], rgbs[b] = _flower(BLOCK_COLOUR[b], orange if name == "yellow_flower" else yellow)
-    # tall grass: a tuft of blades of random height
-    b = BLOCK["tall_grass"]
-    rng = _rng("tall_grass_sprite")
-    for c in range(1, SPRITE - 1):
-        if rng.uniform() < 0.75:
-            h = int(rng.integers(5, 14))
-            masks[b, SPRITE - h :, c] = True
-            rgbs[b, SPRITE - h :, c] = _noisy(BLOCK_COLOUR[b], rng, 0.25, (h,))
-    # red mushroom: pale stem and a red cap with white dots
-    b = BLOCK["red_mushroom"]
-    stem = np.asarray((225, 215, 195), np.float32) / 255
-    masks[b, 10:16, 6:10] = True
-    rgbs[b, 10:16, 6:10] = stem
-    for r, c0, c1 in ((5, 5, 11), (6, 4, 12), (7, 3, 13), (8, 3, 13), (9, 3, 13)):
-        masks[b, r, c0:c1] = True
-        rgbs[b, r, c0:c1] = np.asarray(BLOCK_COLOUR[b], np.float32) / 255
-    for r, c in ((6, 6), (7, 10), (8, 4), (8, 8), (6, 9)):
-        rgbs[b, r, c] = 0.95
+        rng = _rng(name + "_sprite")
+        colour = np.asarray(BLOCK_COLOUR[b], np.float32) / 255
+        if b == BLOCK["tall_grass"]:
+            rgb = _noisy(BLOCK_COLOUR[b], rng, 0.25, (SPRITE, SPRITE))
+        elif b == BLOCK["red_mushroom"]:
+            rgb = np.broadcast_to(np.asarray((225, 215, 195), np.float32) / 255, (SPRITE, SPRITE, 3)).copy()
+            rgb[rr < 10] = colour
+            for r, c in ((6, 6), (7, 10), (8, 4), (8, 8), (6, 9)):  # white dots on the cap
+                rgb[r, c] = 0.95
+        else:  # a flower: green stem and leaves, petals with a darker rim, a yellow (orange) centre
+            rgb = np.broadcast_to(stem, (SPRITE, SPRITE, 3)).copy()
+            rgb[leaves] *= 1.15
+            rgb[head] = colour
+            rgb[rim] *= 0.8
+            centre = (230, 140, 30) if b == BLOCK["yellow_flower"] else (250, 215, 40)
+            rgb[mid] = np.asarray(centre, np.float32) / 255
+        rgbs[b] = np.where(masks[b][..., None], rgb, 0.0)
     return masks, rgbs
 
 
@@ -236,10 +255,9 @@ class Box(NamedTuple):
     style: BoxStyle
 
 
-def _legs(dx: float, dz: float, size: tuple[float, float, float], style: BoxStyle, dz_back: float | None = None):
-    back = dz if dz_back is None else dz_back
-    h = size[1] / 2
-    return [Box((sa * dx, h, sb), size, style) for sa in (1, -1) for sb in (dz, -back)]
+def _legs(da: float, db: float, size: tuple[float, float, float], style: BoxStyle) -> list[Box]:
+    """Four legs standing on the ground at (+-da, +-db)."""
+    return [Box((sa * da, size[1] / 2, sb * db), size, style) for sa in (1, -1) for sb in (1, -1)]
 
 
 def _cow_like(body: BoxStyle, legs: BoxStyle, head: BoxStyle) -> list[Box]:
@@ -406,6 +424,31 @@ def _item_colours() -> np.ndarray:
 
 ITEM_COLOUR = _item_colours()
 
+
+def _rgb_words(rgb: np.ndarray) -> np.ndarray:
+    """uint32 r | g << 8 | b << 16 of colours float[..., 3] in [0, 1]."""
+    q = np.clip(np.round(np.asarray(rgb) * 255), 0, 255).astype(np.uint32)
+    return q[..., 0] | (q[..., 1] << 8) | (q[..., 2] << 16)
+
+
+# Shading inputs of every model box packed in two words, so the colouring stage selects words instead of gathering
+# values: LOOK = colour | pattern << 24 | spot fraction in 16ths << 26 | texel noise in 0.04 steps << 30.
+_LOOK_PATTERN, _LOOK_SPOTS, _LOOK_NOISE = 24, 26, 30
+
+
+def _look_words(colour, pattern, spots, noise) -> np.ndarray:
+    spots_q = np.clip(np.round(np.asarray(spots) * 16), 0, 15).astype(np.uint32)
+    noise_q = np.clip(np.round(np.asarray(noise) / 0.04), 0, 3).astype(np.uint32)
+    return _rgb_words(colour) | (np.asarray(pattern, np.uint32) << 24) | (spots_q << 26) | (noise_q << 30)
+
+
+BOX_LOOK = _look_words(STYLE_COLOUR[MODEL_BOX_STYLE], STYLE_PATTERN[MODEL_BOX_STYLE], STYLE_SPOTS[MODEL_BOX_STYLE],
+                       STYLE_NOISE[MODEL_BOX_STYLE])  # uint32[rows, MAX_BOXES]
+BOX_SECOND = _rgb_words(STYLE_SECOND[MODEL_BOX_STYLE])  # uint32[rows, MAX_BOXES]
+ITEM_LOOK = _look_words(ITEM_COLOUR, np.full(NUM_ITEMS, PATTERN_PLAIN), np.zeros(NUM_ITEMS), np.full(NUM_ITEMS, 0.08))
+BLOCK_TEXTURE_RGB = _rgb_words(BLOCK_TEXTURE).reshape(-1)  # uint32[block, face, row, col] flattened
+SPRITE_RGB_WORD = _rgb_words(SPRITE_RGB).reshape(-1)  # uint32[block, row, col] flattened
+
 # ----------------------------------------------------------------------------------------------------------------
 # Camera
 # ----------------------------------------------------------------------------------------------------------------
@@ -508,212 +551,251 @@ def _rays(cam: Camera, shape=None):
 # ----------------------------------------------------------------------------------------------------------------
 # Voxel pass
 # ----------------------------------------------------------------------------------------------------------------
+# A column record is the opaque bit set of its cells plus its plant (height and kind). Worlds up to _PACKED_HEIGHT
+# tall keep all of it in one uint32 (one gather per column visit); taller ones use ceil(Y / 32) opaque words and a
+# plant word. One plant per column is drawn (the highest); terrain never stacks them.
+_PACKED_HEIGHT = 24
+_PLANT_Y_SHIFT, _PLANT_KIND_SHIFT = 24, 29  # packed word: opaque bits 0-23 | plant y + 1 (5 bits) | plant kind (3)
+_NO_HIT = 3e38  # the tracer's "nothing yet"
+_PLANT_KIND_LUT = [sum(int(PLANT_KIND[b]) << (3 * (b - 10 * k)) for b in range(10 * k, min(10 * k + 10, NUM_BLOCKS)))
+                   for k in range((NUM_BLOCKS + 9) // 10)]  # 3-bit plant kind per block id, ten ids per word
 # voxel record: t (16 bits) | block (5) | face axis (2) | sprite (1) | sprite texel row (4) | column (4)
 _VOX_BLOCK, _VOX_AXIS, _VOX_SPRITE, _VOX_ROW, _VOX_COL = 16, 21, 23, 24, 28
 assert NUM_BLOCKS <= 32 and SPRITE == 16
 
 
-def _column_words(crop: chex.Array, stop_bits: chex.Array) -> chex.Array:
-    """uint32[W, Cx, Cz]: bit (y % 32) of word y // 32 is set where cell (x, y, z) stops rays."""
+def _column_words(crop: chex.Array, opaque_bits: chex.Array) -> chex.Array:
+    """uint32[K, Cx, Cz] column records of ``crop`` uint8[Cx, Y, Cz]; ``opaque_bits`` has bit b set for the block ids
+    that stop rays. K = 1 (packed) when Y <= _PACKED_HEIGHT, else ceil(Y / 32) opaque words and a plant word."""
     size_y = crop.shape[1]
-    stops = (stop_bits >> crop.astype(jnp.uint32)) & jnp.uint32(1)  # [Cx, Y, Cz]
+    b = crop.astype(jnp.uint32)
+    opaque = (opaque_bits >> b) & jnp.uint32(1)  # [Cx, Y, Cz]
+    lut = jnp.asarray(_PLANT_KIND_LUT[0], jnp.uint32)
+    for k, word in enumerate(_PLANT_KIND_LUT[1:], start=1):
+        lut = jnp.where(b >= 10 * k, jnp.uint32(word), lut)
+    kind = ((lut >> (3 * (b % 10))) & jnp.uint32(7)).astype(jnp.int32)
+    ys = jnp.arange(size_y, dtype=jnp.int32)[None, :, None]
+    plant = jnp.max(jnp.where(kind > 0, (ys + 1) * 8 + kind, 0), axis=1).astype(jnp.uint32)  # highest plant
+    plant_y1, plant_kind = plant >> 3, plant & jnp.uint32(7)
     words = []
     for w in range((size_y + 31) // 32):
-        part = stops[:, 32 * w : 32 * (w + 1)]
+        part = opaque[:, 32 * w : 32 * (w + 1)]
         shifts = jnp.arange(part.shape[1], dtype=jnp.uint32)[None, :, None]
         words.append(jnp.sum(part << shifts, axis=1, dtype=jnp.uint32))
-    return jnp.stack(words)
+    if size_y <= _PACKED_HEIGHT:
+        return (words[0] | (plant_y1 << _PLANT_Y_SHIFT) | (plant_kind << _PLANT_KIND_SHIFT))[None]
+    return jnp.stack(words + [plant_y1 | (plant_kind << 8)])
 
 
-def _first_bit(h: chex.Array, descending: chex.Array) -> chex.Array:
-    """Index of the highest (descending rays) or lowest set bit of uint32 ``h`` (garbage when h == 0)."""
-    top = 31 - lax.clz(h).astype(jnp.int32)
-    low = 31 - lax.clz(h & (~h + jnp.uint32(1))).astype(jnp.int32)
-    return jnp.where(descending, top, low)
+def _pack_hit(t: chex.Array, axis: chex.Array, sprite: chex.Array) -> chex.Array:
+    """A float32 distance whose 3 lowest mantissa bits carry the face axis and the sprite flag (2^-20 relative)."""
+    bits = lax.bitcast_convert_type(t, jnp.uint32) & jnp.uint32(~7 & 0xFFFFFFFF)
+    return lax.bitcast_convert_type(bits | axis.astype(jnp.uint32) | (sprite.astype(jnp.uint32) << 2), jnp.float32)
 
 
-def _bit_range(lo: chex.Array, hi: chex.Array) -> chex.Array:
-    """uint32 with bits lo..hi set, for 0 <= lo <= hi <= 31."""
-    full = jnp.uint32(0xFFFFFFFF)
-    return (full >> (31 - hi).astype(jnp.uint32)) & (full << lo.astype(jnp.uint32))
+def _unpack_hit(hit: chex.Array):
+    bits = lax.bitcast_convert_type(hit, jnp.uint32)
+    t = lax.bitcast_convert_type(bits & jnp.uint32(~7 & 0xFFFFFFFF), jnp.float32)
+    return t, (bits & jnp.uint32(3)).astype(jnp.int32), ((bits >> 2) & jnp.uint32(1)) == 1
 
 
-def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: int):
-    """The first ``_STOPS`` stop cells along each ray, in ray order (2-D DDA over columns, ``steps`` columns).
+class _Billboard(NamedTuple):
+    """Per-ray constants of the plant-billboard test, so a column visit costs a few multiply-adds."""
 
-    words: uint32[W, Cx, Cz]; origin: float32[3] in crop coordinates; dx, dy, dz: float32[R] unit directions.
-    Returns ``_STOPS`` int32[R] cell codes ``(y * Cx + x) * Cz + z`` (-1: none).
+    t_x: chex.Array  # t of the closest approach to a cell's centre line = t_x * cx + t_z * cz + t_0
+    t_z: chex.Array
+    t_0: chex.Array
+    c_x: chex.Array  # texel column + its fraction = c_x * cx + c_z * cz + c_0 (the viewer's left is column 0)
+    c_z: chex.Array
+    c_0: chex.Array
+    v_0: chex.Array  # SPRITE * (eye height - cell y) + v_t * t = texel height above the cell's floor
+    v_t: chex.Array
+    ok: chex.Array  # bool: the ray is not vertical
+
+
+def _billboard_rays(origin, dx, dy, dz) -> _Billboard:
+    h2 = dx * dx + dz * dz
+    inv_h2 = 1.0 / jnp.maximum(h2, 1e-12)
+    inv_h = jnp.sqrt(inv_h2)
+    ax, az = 0.5 - origin[0], 0.5 - origin[2]  # a cell's centre line relative to the eye is (cx + ax, cz + az)
+    # closest approach: t = ((cx + ax) dx + (cz + az) dz) / h2; offset to the viewer's right: ((cx+ax) dz - (cz+az) dx)/h
+    return _Billboard(
+        t_x=dx * inv_h2,
+        t_z=dz * inv_h2,
+        t_0=(ax * dx + az * dz) * inv_h2,
+        c_x=SPRITE * dz * inv_h,
+        c_z=-SPRITE * dx * inv_h,
+        c_0=SPRITE * (ax * dz - az * dx) * inv_h + SPRITE / 2,
+        v_0=jnp.full_like(dx, SPRITE * origin[1]),
+        v_t=SPRITE * dy,
+        ok=h2 > 1e-6,
+    )
+
+
+def _billboard(rays: _Billboard, kind, cx, cy, cz):
+    """Ray vs the plant billboard of cell (cx, cy, cz) (int32): (t, hit, texel row, texel column). The picture
+    stands on the cell's vertical centre line and turns to face the ray, so it is met at the closest approach."""
+    fx, fz = cx.astype(jnp.float32), cz.astype(jnp.float32)
+    t = rays.t_x * fx + rays.t_z * fz + rays.t_0
+    c = jnp.floor(rays.c_x * fx + rays.c_z * fz + rays.c_0).astype(jnp.int32)
+    r = SPRITE - 1 - jnp.floor(rays.v_0 - SPRITE * cy.astype(jnp.float32) + rays.v_t * t).astype(jnp.int32)
+    inside = (t > 0) & (c.astype(jnp.uint32) < SPRITE) & (r.astype(jnp.uint32) < SPRITE) & rays.ok
+    return t, inside & sprite_mask(kind, r, c, jnp), r, c
+
+
+def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: int) -> chex.Array:
+    """First visible voxel surface along each ray: a 2-D DDA over the (x, z) columns, ``steps`` columns per ray.
+
+    words: uint32[K, Cx, Cz] (``_column_words``); origin: float32[3] in crop coordinates; dx, dy, dz: float32[R]
+    unit directions. Returns float32[R] packed hits (``_pack_hit``); t > view means nothing within the view.
+    Only one carried array depends on the data, so XLA keeps the loop body to one expensive fusion.
     """
+    # An empty one-column border: rays outside the crop read it (clipped index) instead of testing bounds.
+    words = jnp.pad(words, ((0, 0), (1, 1), (1, 1)))
+    origin = origin + jnp.array([1.0, 0.0, 1.0], jnp.float32)
     num_words, size_x, size_z = words.shape
+    packed = size_y <= _PACKED_HEIGHT
     flat = [words[w].reshape(-1) for w in range(num_words)]
     n = dx.shape[0]
     par_x, par_z = jnp.abs(dx) < 1e-7, jnp.abs(dz) < 1e-7
     inv_x, inv_z = _safe_inv(dx), _safe_inv(dz)
+    inv_y = _safe_inv(dy)
     delta_x = jnp.where(par_x, _BIG, jnp.abs(inv_x))
     delta_z = jnp.where(par_z, _BIG, jnp.abs(inv_z))
     step_x = jnp.where(dx > 0, 1, -1)
     step_z = jnp.where(dz > 0, 1, -1)
     descending = dy < 0
+    plants = _billboard_rays(origin, dx, dy, dz)
     cx0 = jnp.floor(origin[0]).astype(jnp.int32)
     cz0 = jnp.floor(origin[2]).astype(jnp.int32)
     # ray parameter of the next x (z) column boundary
     t_x = jnp.where(par_x, _BIG, ((cx0 + (dx > 0)).astype(jnp.float32) - origin[0]) * inv_x)
     t_z = jnp.where(par_z, _BIG, ((cz0 + (dz > 0)).astype(jnp.float32) - origin[2]) * inv_z)
-    cells_xz = size_x * size_z
+    full = jnp.uint32(0xFFFFFFFF)
+
+    def first_opaque(word_list, lo, hi):
+        """(y, found) of the first opaque cell in travel order within [lo, hi]. Shifts by >= 32 give 0 in XLA,
+        which empties out-of-range masks without extra tests."""
+        y, found = jnp.zeros(lo.shape, jnp.int32), jnp.zeros(lo.shape, bool)
+        for w, bits in enumerate(word_list):
+            base = 32 * w
+            mask = (full >> (31 - jnp.minimum(hi - base, 31)).astype(jnp.uint32)) & (
+                full << jnp.maximum(lo - base, 0).astype(jnp.uint32)
+            )
+            h = bits & mask
+            # rising rays want the lowest set bit: isolate it, then one clz serves both directions
+            h = jnp.where(descending, h, h & (~h + jnp.uint32(1)))
+            y_w = base + 31 - lax.clz(h).astype(jnp.int32)
+            found_w = h != 0
+            take = found_w & (descending | ~found)  # falling: the highest word wins; rising: the lowest
+            y = jnp.where(take, y_w, y)
+            found = found | found_w
+        return y, found
 
     def visit(state):
-        cx, cz, t_x, t_z, count, *stops = state
-        # the ray is inside column (cx, cz) for t in [t_in, t_out]
-        t_in = jnp.maximum(jnp.maximum(t_x - delta_x, t_z - delta_z), 0.0)
+        cx, cz, t_x, t_z, hit = state
+        # the ray is inside column (cx, cz) for t in [t_in, t_out]; the last boundary crossed tells the side face
+        back_x, back_z = t_x - delta_x, t_z - delta_z
+        t_in = jnp.maximum(jnp.maximum(back_x, back_z), 0.0)
         t_out = jnp.minimum(jnp.minimum(t_x, t_z), view)
-        y_a, y_b = origin[1] + dy * t_in, origin[1] + dy * t_out
-        lo = jnp.maximum(jnp.floor(jnp.minimum(y_a, y_b)).astype(jnp.int32), 0)
-        hi = jnp.minimum(jnp.floor(jnp.maximum(y_a, y_b)).astype(jnp.int32), size_y - 1)
-        inside = (cx >= 0) & (cx < size_x) & (cz >= 0) & (cz < size_z)
-        live = inside & (lo <= hi) & (t_in < view) & (count < _STOPS)
+        y_in = jnp.floor(origin[1] + dy * t_in).astype(jnp.int32)
+        y_out = jnp.floor(origin[1] + dy * t_out).astype(jnp.int32)
+        lo, hi = jnp.minimum(y_in, y_out), jnp.maximum(y_in, y_out)
         col = jnp.clip(cx, 0, size_x - 1) * size_z + jnp.clip(cz, 0, size_z - 1)
-        if num_words == 1:
-            h = flat[0][col] & _bit_range(jnp.clip(lo, 0, 31), jnp.clip(hi, 0, 31))
-            base = 0
+        here = [flat[w][col] for w in range(num_words)]
+        if packed:
+            opaque_words = [here[0] & jnp.uint32((1 << _PACKED_HEIGHT) - 1)]
+            plant_y = ((here[0] >> _PLANT_Y_SHIFT) & jnp.uint32(31)).astype(jnp.int32) - 1
+            kind = (here[0] >> _PLANT_KIND_SHIFT).astype(jnp.int32)
         else:
-            # a 32-level window starting where the ray enters the range (in travel order), from two words
-            start = jnp.where(descending, jnp.maximum(hi - 31, lo), lo)
-            k = start // 32
-            shift = (start % 32).astype(jnp.uint32)
-            w0 = jnp.zeros_like(col, jnp.uint32)
-            w1 = jnp.zeros_like(col, jnp.uint32)
-            for w in range(num_words):
-                word = flat[w][col]
-                w0 = jnp.where(k == w, word, w0)
-                w1 = jnp.where(k + 1 == w, word, w1)
-            upper = jnp.where(shift == 0, jnp.uint32(0), w1 << (jnp.uint32(32) - shift))
-            window = (w0 >> shift) | upper
-            h = window & _bit_range(jnp.zeros_like(lo), jnp.clip(jnp.minimum(hi, start + 31) - start, 0, 31))
-            base = start
-        h = jnp.where(live, h, jnp.uint32(0))
-        y1 = _first_bit(h, descending)
-        h2 = h & ~(jnp.uint32(1) << jnp.clip(y1, 0, 31).astype(jnp.uint32))
-        y2 = _first_bit(h2, descending)
-        has1, has2 = h != 0, h2 != 0
-        xz = cx * size_z + cz
-        code1 = (y1 + base) * cells_xz + xz
-        code2 = (y2 + base) * cells_xz + xz
-        stops = [
-            jnp.where(has1 & (count == k), code1, jnp.where(has2 & (count == k - 1), code2, s))
-            for k, s in enumerate(stops)
-        ]
-        count = count + has1.astype(jnp.int32) + has2.astype(jnp.int32)
+            opaque_words = here[:-1]
+            plant_y = (here[-1] & jnp.uint32(255)).astype(jnp.int32) - 1
+            kind = (here[-1] >> 8).astype(jnp.int32)
+        y_hit, found = first_opaque(opaque_words, lo, hi)
+        side = y_hit == y_in  # the cell the ray entered the column in: hit on a side face at t_in
+        t_face = ((y_hit + descending).astype(jnp.float32) - origin[1]) * inv_y
+        t_opaque = jnp.where(found, jnp.where(side, t_in, t_face), _NO_HIT)
+        axis = jnp.where(side, jnp.where(back_x > back_z, 0, 2), 1)
+        t_plant, on_plant, _, _ = _billboard(plants, kind, cx, plant_y, cz)
+        plant_first = on_plant & (t_plant < t_opaque)
+        # (past the view distance the y-range runs backwards and would yield false hits)
+        t_new = jnp.where(t_in < view, jnp.where(plant_first, t_plant, t_opaque), _NO_HIT)
+        # columns come in increasing t, so the first hit is also the smallest
+        hit = jnp.minimum(hit, _pack_hit(t_new, jnp.where(plant_first, 0, axis), plant_first))
         x_next = t_x < t_z
         cx = jnp.where(x_next, cx + step_x, cx)
         cz = jnp.where(x_next, cz, cz + step_z)
         t_x = jnp.where(x_next, t_x + delta_x, t_x)
         t_z = jnp.where(x_next, t_z, t_z + delta_z)
-        return (cx, cz, t_x, t_z, count, *stops)
+        return cx, cz, t_x, t_z, hit
 
     def body(state):
         for _ in range(_UNROLL):
             state = visit(state)
         return state
 
-    def alive(state):
-        cx, cz, t_x, t_z, count = state[:5]
-        t_in = jnp.maximum(jnp.maximum(t_x - delta_x, t_z - delta_z), 0.0)
-        y = origin[1] + dy * t_in
-        gone = ((y >= size_y) & ~descending) | ((y < 0) & descending)  # left the world through its top or bottom
-        return (count < _STOPS) & (t_in < view) & ~gone
-
-    init = (
-        jnp.full((n,), cx0),
-        jnp.full((n,), cz0),
-        t_x,
-        t_z,
-        jnp.zeros((n,), jnp.int32),
-        *[jnp.full((n,), -1, jnp.int32) for _ in range(_STOPS)],
-    )
+    init = (jnp.full((n,), cx0), jnp.full((n,), cz0), t_x, t_z, jnp.full((n,), _NO_HIT, jnp.float32))
     iterations = -(-steps // _UNROLL)
     if _EARLY_EXIT:
+        # a rising ray above the tallest column of the crop can meet nothing more
+        if packed:
+            heights = [32 - lax.clz(words[0] & jnp.uint32((1 << _PACKED_HEIGHT) - 1)).astype(jnp.int32),
+                       ((words[0] >> _PLANT_Y_SHIFT) & jnp.uint32(31)).astype(jnp.int32)]
+        else:
+            heights = [jnp.where(words[w] != 0, 32 * w + 32 - lax.clz(words[w]).astype(jnp.int32), 0)
+                       for w in range(num_words - 1)] + [(words[-1] & jnp.uint32(255)).astype(jnp.int32)]
+        top = jnp.max(jnp.stack([jnp.max(h) for h in heights])).astype(jnp.float32)
+
         def cond(carry):
-            i, state = carry
-            return (i < iterations) & jnp.any(alive(state))
+            i, (cx, cz, t_x, t_z, hit) = carry
+            t_in = jnp.maximum(jnp.maximum(t_x - delta_x, t_z - delta_z), 0.0)
+            y = origin[1] + dy * t_in
+            gone = ((y >= top) & ~descending) | ((y < 0) & descending)  # above everything, or below the world
+            return (i < iterations) & jnp.any((hit > view) & (t_in < view) & ~gone)
 
         _, final = lax.while_loop(cond, lambda c: (c[0] + 1, body(c[1])), (0, init))
     else:
         final = lax.fori_loop(0, iterations, lambda _, st: body(st), init)
-    return final[5:]
+    return final[4]
 
 
-def _sprite_hit(block, cx, cy, cz, origin, dx, dy, dz):
-    """Nearest hit of each ray with the two crossed quads of the plant in cell (cx, cy, cz): (t, texel row, col),
-    t = inf if none."""
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    best_t = jnp.full(dx.shape, jnp.inf)
-    best_r = jnp.zeros(dx.shape, jnp.int32)
-    best_c = jnp.zeros(dx.shape, jnp.int32)
-    mask = jnp.asarray(SPRITE_MASK.reshape(-1))
-    # quad A: x - cx == z - cz; quad B: (x - cx) + (z - cz) == 1
-    for num, den, mirror in (
-        ((cx - cz) - (ox - oz), dx - dz, False),
-        ((cx + cz + 1.0) - (ox + oz), dx + dz, True),
-    ):
-        t = num * _safe_inv(den)
-        u = ox + dx * t - cx
-        v = oy + dy * t - cy
-        inside = (t > 0) & (u >= 0) & (u <= 1) & (v >= 0) & (v < 1) & (jnp.abs(den) >= 1e-7)
-        c = jnp.clip(jnp.floor(u * SPRITE).astype(jnp.int32), 0, SPRITE - 1)
-        c = (SPRITE - 1 - c) if mirror else c
-        r = jnp.clip(SPRITE - 1 - jnp.floor(v * SPRITE).astype(jnp.int32), 0, SPRITE - 1)
-        better = inside & mask[(block * SPRITE + r) * SPRITE + c] & (t < best_t)
-        best_t = jnp.where(better, t, best_t)
-        best_r = jnp.where(better, r, best_r)
-        best_c = jnp.where(better, c, best_c)
-    return best_t, best_r, best_c
-
-
-def _resolve_stops(stops, crop, origin, dx, dy, dz, view: float) -> chex.Array:
-    """Voxel records uint32[R] of the visible surface from the recorded stop cells: the first opaque cell, or the
-    first plant whose sprite the ray hits."""
+def _resolve_hits(hit, crop, origin, dx, dy, dz, view: float) -> chex.Array:
+    """Voxel records uint32[R] (block, face, sprite texel) from the tracer's packed hits float32[R]."""
     size_x, size_y, size_z = crop.shape
-    cells_xz = size_x * size_z
-    crop_flat = crop.reshape(-1)
-    inv = (_safe_inv(dx), _safe_inv(dy), _safe_inv(dz))
+    t, axis, sprite = _unpack_hit(hit)
     d = (dx, dy, dz)
-    record = jnp.full(dx.shape, _T_NONE, jnp.uint32)
-    done = jnp.zeros(dx.shape, bool)
-    for k, code in enumerate(stops):
-        valid = code >= 0
-        code = jnp.maximum(code, 0)
-        y, xz = code // cells_xz, code % cells_xz
-        x, z = xz // size_z, xz % size_z
-        block = crop_flat[(x * size_y + y) * size_z + z].astype(jnp.int32)
-        cell = (x.astype(jnp.float32), y.astype(jnp.float32), z.astype(jnp.float32))
-        # entry into the unit cell (slab test): the face is on the axis entered last
-        near = [jnp.minimum((cell[a] - origin[a]) * inv[a], (cell[a] + 1.0 - origin[a]) * inv[a]) for a in range(3)]
-        axis = jnp.where(near[0] >= jnp.maximum(near[1], near[2]), 0, jnp.where(near[1] >= near[2], 1, 2))
-        t_cell = jnp.maximum(jnp.maximum(jnp.maximum(near[0], near[1]), near[2]), 0.0)
-        plant = jnp.asarray(BLOCK_CROSS_PLANT)[block]
-        t_sprite, r, c = _sprite_hit(block, *cell, origin, *d)
-        use_sprite = plant & (t_sprite < jnp.inf)
-        # Past the last recorded stop nothing is known, so a missed plant there is drawn as a plant-coloured cell.
-        take = valid & ~done & (~plant | use_sprite | (k == len(stops) - 1))
-        t = jnp.where(use_sprite, t_sprite, t_cell)
-        packed = (
-            _pack_t(t, view)
-            | (block.astype(jnp.uint32) << _VOX_BLOCK)
-            | (axis.astype(jnp.uint32) << _VOX_AXIS)
-            | (use_sprite.astype(jnp.uint32) << _VOX_SPRITE)
-            | (r.astype(jnp.uint32) << _VOX_ROW)
-            | (c.astype(jnp.uint32) << _VOX_COL)
-        )
-        record = jnp.where(take & (t <= view), packed, record)
-        done = done | take
-    return record
+    # The hit cell. Across the entered face its coordinate is the face plane's; along the face, the hit point is
+    # taken 1e-3 further along the ray, i.e. inside the cell just entered (t carries ~1e-6 relative error, and a
+    # plain floor at a face's edge can land in the neighbour). A sprite hit lies well inside its cell.
+    cell = []
+    for a in range(3):
+        at_hit = origin[a] + d[a] * t
+        across = jnp.round(at_hit) - jnp.where(d[a] < 0, 1.0, 0.0)
+        beyond = jnp.floor(origin[a] + d[a] * (t + 1e-3))
+        in_sprite = jnp.floor(at_hit + (1e-3 if a == 1 else 0.0))  # sprites' bottom rows sit on the cell floor
+        c = jnp.where(sprite, in_sprite, jnp.where((axis == a) & (t > 0), across, beyond))
+        cell.append(c.astype(jnp.int32))
+    x = jnp.clip(cell[0], 0, size_x - 1)
+    y = jnp.clip(cell[1], 0, size_y - 1)
+    z = jnp.clip(cell[2], 0, size_z - 1)
+    block = crop.reshape(-1)[(x * size_y + y) * size_z + z].astype(jnp.int32)
+    _, _, r, c = _billboard(_billboard_rays(origin, dx, dy, dz), jnp.asarray(PLANT_KIND)[block], x, y, z)
+    record = (
+        _pack_t(t, view)
+        | (block.astype(jnp.uint32) << _VOX_BLOCK)
+        | (axis.astype(jnp.uint32) << _VOX_AXIS)
+        | (sprite.astype(jnp.uint32) << _VOX_SPRITE)
+        | (jnp.clip(r, 0, SPRITE - 1).astype(jnp.uint32) << _VOX_ROW)
+        | (jnp.clip(c, 0, SPRITE - 1).astype(jnp.uint32) << _VOX_COL)
+    )
+    return jnp.where(t <= view, record, jnp.uint32(_T_NONE))
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Object pass (mobs and dropped items)
+# Object pass (mobs and dropped items), in screen tiles
 # ----------------------------------------------------------------------------------------------------------------
-# object record: t (16 bits) | object slot (6) | box (4) | local face axis (2)
-_OBJ_INDEX, _OBJ_BOX, _OBJ_AXIS = 16, 22, 26
+# object record: t (16 bits) | tile slot (3) | box (4) | local face axis (2)
+_OBJ_SLOT, _OBJ_BOX, _OBJ_AXIS = 16, 19, 23
 assert MAX_BOXES <= 16
 
 
@@ -725,6 +807,14 @@ class _Objects(NamedTuple):
     visible: chex.Array  # bool[O]
     item: chex.Array  # int32[O] (drops)
     seg: chex.Array  # int32[O], class id
+
+
+class _Tiles(NamedTuple):
+    """The screen cut into rows x cols tiles of th x tw pixels, each with its nearest candidate objects."""
+
+    shape: tuple[int, int, int, int]  # (rows, th, cols, tw): a pixel array reshaped to it puts a tile per (i, j)
+    index: chex.Array  # int32[rows, cols, M], object slots, nearest first
+    valid: chex.Array  # bool[rows, cols, M]
 
 
 def _gather_objects(mobs: MobState, drops: DropState) -> _Objects:
@@ -755,9 +845,11 @@ def _tile_size(n: int) -> int:
     return n
 
 
-def _tile_candidates(objs: _Objects, cam: Camera, view: float, rows: int, cols: int, slots: int):
-    """Per screen tile the ``slots`` nearest objects whose projected bounding box touches it: (index, valid),
-    each [rows, cols, slots]."""
+def _tiles(objs: _Objects, cam: Camera, view: float) -> _Tiles:
+    """Per screen tile the ``_TILE_OBJECTS`` nearest objects whose projected bounding box touches it."""
+    th, tw = _tile_size(cam.height), _tile_size(cam.width)
+    rows, cols = cam.height // th, cam.width // tw
+    slots = min(_TILE_OBJECTS, objs.row.shape[0], 8)  # the object record holds 3-bit slots
     rel = cam.eye - objs.pos
     blo = jnp.asarray(MODEL_BOUNDS_LO)[objs.row]
     bhi = jnp.asarray(MODEL_BOUNDS_HI)[objs.row]
@@ -779,57 +871,58 @@ def _tile_candidates(objs: _Objects, cam: Camera, view: float, rows: int, cols: 
     radius = jnp.sqrt(jnp.sum(jnp.maximum(jnp.abs(blo), jnp.abs(bhi)) ** 2, axis=-1))
     dist = jnp.sqrt(jnp.sum(rel * rel, axis=-1))
     candidate = objs.visible & (jnp.max(depth, axis=1) > 0) & (dist < view + radius)
-    th, tw = cam.height // rows, cam.width // cols
     tr0 = (np.arange(rows) * th).astype(np.float32)[:, None, None]
     tc0 = (np.arange(cols) * tw).astype(np.float32)[None, :, None]
     overlap = (r0 <= tr0 + th - 1) & (r1 >= tr0) & (c0 <= tc0 + tw - 1) & (c1 >= tc0) & candidate  # [rows, cols, O]
     score, index = lax.top_k(jnp.where(overlap, -dist, -jnp.inf), slots)
-    return index, score > -jnp.inf
+    return _Tiles((rows, th, cols, tw), index, score > -jnp.inf)
 
 
-def _trace_objects(objs: _Objects, cam: Camera, view: float) -> chex.Array:
-    """Object records uint32[H, W]: the nearest box hit among each tile's candidate objects."""
-    num = objs.row.shape[0]
-    assert num <= 64, "object records hold 6-bit slots"
-    slots = min(_TILE_OBJECTS, num)
-    th, tw = _tile_size(cam.height), _tile_size(cam.width)
-    rows, cols = cam.height // th, cam.width // tw
-    index, valid = _tile_candidates(objs, cam, view, rows, cols, slots)
+def _tile(x):
+    """Per-tile value [rows, cols] -> broadcastable over the tile's pixels [rows, th, cols, tw]."""
+    return x[:, None, :, None]
+
+
+def _slot_frames(objs: _Objects, cam: Camera, tiles: _Tiles):
+    """Per tile slot: (cos, sin, eye in the object's frame [rows, cols, 3]) for each of the M slots."""
     rel = cam.eye - objs.pos
     origin_local = jnp.stack(_to_local(rel[:, 0], rel[:, 1], rel[:, 2], objs.cos, objs.sin), axis=-1)  # [O, 3]
-    box_lo, box_hi = jnp.asarray(MODEL_BOX_LO), jnp.asarray(MODEL_BOX_HI)
+    out = []
+    for m in range(tiles.index.shape[-1]):
+        idx = tiles.index[..., m]
+        out.append((objs.cos[idx], objs.sin[idx], origin_local[idx]))
+    return out
 
-    def tile(x):  # per-tile value [rows, cols] -> broadcast over the tile's pixels
-        return x[:, None, :, None]
+
+def _trace_objects(objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> chex.Array:
+    """Object records uint32[H, W]: the nearest box hit among each tile's candidate objects."""
+    box_lo, box_hi = jnp.asarray(MODEL_BOX_LO), jnp.asarray(MODEL_BOX_HI)
+    frames = _slot_frames(objs, cam, tiles)
 
     def trace():
-        dx, dy, dz = _rays(cam, (rows, th, cols, tw))
+        dx, dy, dz = _rays(cam, tiles.shape)
         best_t = jnp.full(dx.shape, jnp.inf)
-        best = jnp.zeros(dx.shape, jnp.uint32)  # index | box | axis, already shifted
-        for m in range(slots):
-            idx = index[..., m]
-            la, ly, lb = _to_local(dx, dy, dz, tile(objs.cos[idx]), tile(objs.sin[idx]))
+        best = jnp.zeros(dx.shape, jnp.uint32)  # slot | box | axis, already shifted
+        for m, (cos, sin, o) in enumerate(frames):
+            row = objs.row[tiles.index[..., m]]
+            la, ly, lb = _to_local(dx, dy, dz, _tile(cos), _tile(sin))
             inv = (_safe_inv(la), _safe_inv(ly), _safe_inv(lb))
-            o = origin_local[idx]  # [rows, cols, 3]
             # box faces relative to the eye in the object's frame: [rows, cols, B, 3]; invalid slots stay far away
-            rel_lo = jnp.where(valid[..., m, None, None], box_lo[objs.row[idx]] - o[:, :, None, :], _FAR_BOX)
-            rel_hi = jnp.where(valid[..., m, None, None], box_hi[objs.row[idx]] - o[:, :, None, :], _FAR_BOX)
+            ok = tiles.valid[..., m, None, None]
+            rel_lo = jnp.where(ok, box_lo[row] - o[:, :, None, :], _FAR_BOX)
+            rel_hi = jnp.where(ok, box_hi[row] - o[:, :, None, :], _FAR_BOX)
             for j in range(MAX_BOXES):
                 near, far = [], []
                 for a in range(3):
-                    t0 = tile(rel_lo[:, :, j, a]) * inv[a]
-                    t1 = tile(rel_hi[:, :, j, a]) * inv[a]
+                    t0 = _tile(rel_lo[:, :, j, a]) * inv[a]
+                    t1 = _tile(rel_hi[:, :, j, a]) * inv[a]
                     near.append(jnp.minimum(t0, t1))
                     far.append(jnp.maximum(t0, t1))
                 t_near = jnp.maximum(jnp.maximum(near[0], near[1]), near[2])
                 t_far = jnp.minimum(jnp.minimum(far[0], far[1]), far[2])
                 hit = (t_near <= t_far) & (t_near > 0) & (t_near < jnp.minimum(best_t, view))
                 axis = jnp.where(near[0] >= jnp.maximum(near[1], near[2]), 0, jnp.where(near[1] >= near[2], 1, 2))
-                info = (
-                    (tile(idx).astype(jnp.uint32) << _OBJ_INDEX)
-                    | jnp.uint32(j << _OBJ_BOX)
-                    | (axis.astype(jnp.uint32) << _OBJ_AXIS)
-                )
+                info = jnp.uint32((m << _OBJ_SLOT) | (j << _OBJ_BOX)) | (axis.astype(jnp.uint32) << _OBJ_AXIS)
                 best_t = jnp.where(hit, t_near, best_t)
                 best = jnp.where(hit, info, best)
         return (_pack_t(best_t, view) | best).reshape(cam.height, cam.width)
@@ -837,15 +930,83 @@ def _trace_objects(objs: _Objects, cam: Camera, view: float) -> chex.Array:
     return _materialize(trace, cam.eye[0])
 
 
-# ----------------------------------------------------------------------------------------------------------------
-# Shading
-# ----------------------------------------------------------------------------------------------------------------
-
-
 def _hash3(x, y, z) -> chex.Array:
     """Deterministic pseudo-random value in [0, 1) per integer lattice point."""
     s = jnp.sin(x * 12.9898 + y * 78.233 + z * 37.719) * 43758.5453
     return s - jnp.floor(s)
+
+
+def _unpack_rgb(word: chex.Array):
+    return [((word >> (8 * ch)) & jnp.uint32(255)).astype(jnp.float32) * (1.0 / 255.0) for ch in range(3)]
+
+
+def _colour_objects(record, objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> chex.Array:
+    """uint32[H, W]: r | g << 8 | b << 16 | class id << 24 of the object surface in each object record (unfogged).
+
+    Works in tile layout: a pixel's object and box are picked with selects among its tile's few candidates, which
+    XLA:CPU does far faster than gathering the same values from tables."""
+    frames = _slot_frames(objs, cam, tiles)
+    rec = record.reshape(tiles.shape)
+    slot, box, axis = _field(rec, _OBJ_SLOT, 3), _field(rec, _OBJ_BOX, 4), _field(rec, _OBJ_AXIS, 2)
+    t = jnp.minimum(_unpack_t(rec, view), view)
+    dx, dy, dz = _rays(cam, tiles.shape)
+    look = jnp.zeros(rec.shape, jnp.uint32)
+    second = jnp.zeros(rec.shape, jnp.uint32)
+    lo_a, lo_y = jnp.zeros(rec.shape), jnp.zeros(rec.shape)
+    inv_a, inv_y = jnp.ones(rec.shape), jnp.ones(rec.shape)
+    cos, sin = jnp.ones(rec.shape), jnp.zeros(rec.shape)
+    oa, oy, ob = jnp.zeros(rec.shape), jnp.zeros(rec.shape), jnp.zeros(rec.shape)
+    seg = jnp.zeros(rec.shape, jnp.int32)
+    seed = jnp.zeros(rec.shape)
+    for m, (c_m, s_m, o_m) in enumerate(frames):
+        idx = tiles.index[..., m]
+        row = objs.row[idx]
+        looks = jnp.asarray(BOX_LOOK)[row]  # [rows, cols, B]
+        looks = looks.at[..., 0].set(jnp.where(row == ITEM_ROW, jnp.asarray(ITEM_LOOK)[objs.item[idx]], looks[..., 0]))
+        seconds = jnp.asarray(BOX_SECOND)[row]
+        lo = jnp.asarray(MODEL_BOX_LO)[row]  # [rows, cols, B, 3]
+        size = jnp.maximum(jnp.asarray(MODEL_BOX_HI)[row] - lo, 1e-6)
+        here = slot == m
+        cos, sin = jnp.where(here, _tile(c_m), cos), jnp.where(here, _tile(s_m), sin)
+        oa, oy, ob = (jnp.where(here, _tile(o_m[..., a]), v) for a, v in enumerate((oa, oy, ob)))
+        seg = jnp.where(here, _tile(objs.seg[idx]), seg)
+        seed = jnp.where(here, _tile(idx.astype(jnp.float32) * 1.7), seed)
+        for j in range(MAX_BOXES):
+            pick = here & (box == j)
+            look = jnp.where(pick, _tile(looks[..., j]), look)
+            second = jnp.where(pick, _tile(seconds[..., j]), second)
+            lo_a, lo_y = jnp.where(pick, _tile(lo[..., j, 0]), lo_a), jnp.where(pick, _tile(lo[..., j, 1]), lo_y)
+            inv_a = jnp.where(pick, _tile(1.0 / size[..., j, 0]), inv_a)
+            inv_y = jnp.where(pick, _tile(1.0 / size[..., j, 1]), inv_y)
+    da, dly, db = _to_local(dx, dy, dz, cos, sin)
+    # the hit point in the object's frame, moved 0.01 inside across the entered face so that the texture lattice
+    # does not flicker where a face lies on a lattice plane
+    pa, py, pb = (
+        o + d * t + jnp.where(axis == a, jnp.where(d > 0, 0.01, -0.01), 0.0)
+        for a, (o, d) in enumerate(((oa, da), (oy, dly), (ob, db)))
+    )
+    pattern = _field(look, _LOOK_PATTERN, 2)
+    spots = _hash3(*(jnp.floor(q * 2.6 + 0.37 + seed) for q in (pa, py, pb))) * 16.0 < _field(look, _LOOK_SPOTS, 4)
+    u, v = (pa - lo_a) * inv_a, (py - lo_y) * inv_y
+    front = (axis == 2) & (db < 0)  # entered through the +b face, i.e. looking at the face from the front
+    eyes = front & (v > 0.52) & (v < 0.74) & (((u > 0.12) & (u < 0.32)) | ((u > 0.68) & (u < 0.88)))
+    marked = ((pattern == PATTERN_SPOTS) & spots) | ((pattern == PATTERN_FACE) & eyes)
+    noise = _field(look, _LOOK_NOISE, 2).astype(jnp.float32) * 0.04
+    grain = 1.0 + noise * (2.0 * _hash3(*(jnp.floor(q * 10.0) for q in (pa, py, pb))) - 1.0)
+    # face normal in the world -> Minecraft's face light
+    na, nb = jnp.where(axis == 0, 1.0, 0.0), jnp.where(axis == 2, 1.0, 0.0)
+    nx, nz = na * cos - nb * sin, na * sin + nb * cos
+    shade = jnp.where(axis == 1, jnp.where(dly < 0, SHADE_TOP, SHADE_BOTTOM), SHADE_X * nx * nx + SHADE_Z * nz * nz)
+    colour = jnp.where(marked, second, look)
+    packed = seg.astype(jnp.uint32) << 24
+    for ch, c in enumerate(_unpack_rgb(colour)):
+        packed = packed | (jnp.clip(jnp.round(c * grain * shade * 255.0), 0, 255).astype(jnp.uint32) << (8 * ch))
+    return packed.reshape(cam.height, cam.width)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Shading
+# ----------------------------------------------------------------------------------------------------------------
 
 
 def _voxel_colour(record, origin, dx, dy, dz, view: float):
@@ -860,69 +1021,26 @@ def _voxel_colour(record, origin, dx, dy, dz, view: float):
     v = jnp.where(axis == 1, fz, 1.0 - fy)  # side faces: texel row 0 at the top
     r = jnp.clip(jnp.floor(v * TEX).astype(jnp.int32), 0, TEX - 1)
     c = jnp.clip(jnp.floor(u * TEX).astype(jnp.int32), 0, TEX - 1)
-    texel = ((block * 3 + face) * TEX + r) * TEX + c
-    shade = jnp.where(axis == 0, SHADE_X, jnp.where(axis == 2, SHADE_Z, jnp.where(dy < 0, SHADE_TOP, SHADE_BOTTOM)))
-    sprite = (block * SPRITE + _field(record, _VOX_ROW, 4)) * SPRITE + _field(record, _VOX_COL, 4)
+    texel = jnp.asarray(BLOCK_TEXTURE_RGB)[((block * 3 + face) * TEX + r) * TEX + c]
+    sprite = jnp.asarray(SPRITE_RGB_WORD)[(block * SPRITE + _field(record, _VOX_ROW, 4)) * SPRITE + _field(record, _VOX_COL, 4)]
     is_sprite = _field(record, _VOX_SPRITE, 1) == 1
-    out = []
-    for ch in range(3):
-        tex = jnp.asarray(BLOCK_TEXTURE[..., ch].reshape(-1))[texel] * shade
-        spr = jnp.asarray(SPRITE_RGB[..., ch].reshape(-1))[sprite] * 0.92
-        out.append(jnp.where(is_sprite, spr, tex))
-    return out
+    shade = jnp.where(axis == 0, SHADE_X, jnp.where(axis == 2, SHADE_Z, jnp.where(dy < 0, SHADE_TOP, SHADE_BOTTOM)))
+    shade = jnp.where(is_sprite, 0.92, shade)
+    return [c * shade for c in _unpack_rgb(jnp.where(is_sprite, sprite, texel))]
 
 
-def _object_colour(record, objs: _Objects, cam: Camera, dx, dy, dz, view: float):
-    """Surface colour (r, g, b) of object records, unfogged."""
-    o = _field(record, _OBJ_INDEX, 6)
-    box = _field(record, _OBJ_BOX, 4)
-    axis = _field(record, _OBJ_AXIS, 2)
-    t = jnp.minimum(_unpack_t(record, view), view)
-    cos, sin = objs.cos[o], objs.sin[o]
-    pos = objs.pos[o]
-    oa, oy, ob = _to_local(cam.eye[0] - pos[..., 0], cam.eye[1] - pos[..., 1], cam.eye[2] - pos[..., 2], cos, sin)
-    da, dly, db = _to_local(dx, dy, dz, cos, sin)
-    flat_box = objs.row[o] * MAX_BOXES + box
-    lo = [jnp.asarray(MODEL_BOX_LO[..., a].reshape(-1))[flat_box] for a in range(3)]
-    hi = [jnp.asarray(MODEL_BOX_HI[..., a].reshape(-1))[flat_box] for a in range(3)]
-    # the hit point in the object's frame, nudged inside the box so the texel lattice is stable on the face
-    p = [jnp.clip(q, lo[a] + 1e-4, hi[a] - 1e-4) for a, q in enumerate((oa + da * t, oy + dly * t, ob + db * t))]
-    style = jnp.asarray(MODEL_BOX_STYLE.reshape(-1))[flat_box]
-    pattern = jnp.asarray(STYLE_PATTERN)[style]
-    seed = o.astype(jnp.float32) * 1.7
-    spots = _hash3(*(jnp.floor(q * 2.6 + 0.37 + seed) for q in p)) < jnp.asarray(STYLE_SPOTS)[style]
-    u = (p[0] - lo[0]) / jnp.maximum(hi[0] - lo[0], 1e-6)
-    v = (p[1] - lo[1]) / jnp.maximum(hi[1] - lo[1], 1e-6)
-    front = (axis == 2) & (db < 0)  # entered through the +b face, i.e. looking at the face from the front
-    eyes = front & (v > 0.52) & (v < 0.74) & (((u > 0.12) & (u < 0.32)) | ((u > 0.68) & (u < 0.88)))
-    marked = ((pattern == PATTERN_SPOTS) & spots) | ((pattern == PATTERN_FACE) & eyes)
-    grain = 1.0 + jnp.asarray(STYLE_NOISE)[style] * (2.0 * _hash3(*(jnp.floor(q * 10.0) for q in p)) - 1.0)
-    # face normal in the world -> Minecraft's face light
-    na, nb = jnp.where(axis == 0, 1.0, 0.0), jnp.where(axis == 2, 1.0, 0.0)
-    nx, nz = na * cos - nb * sin, na * sin + nb * cos
-    shade = jnp.where(axis == 1, jnp.where(dly < 0, SHADE_TOP, SHADE_BOTTOM), SHADE_X * nx * nx + SHADE_Z * nz * nz)
-    is_item = pattern == PATTERN_ITEM
-    out = []
-    for ch in range(3):
-        base = jnp.where(is_item, jnp.asarray(ITEM_COLOUR[:, ch])[objs.item[o]], jnp.asarray(STYLE_COLOUR[:, ch])[style])
-        colour = jnp.where(marked, jnp.asarray(STYLE_SECOND[:, ch])[style], base)
-        out.append(jnp.clip(colour * grain * shade, 0.0, 1.0))
-    return out
-
-
-def _shade(vox, obj, objs: _Objects | None, cam: Camera, origin, underwater, view: float) -> chex.Array:
-    """uint32[H, W]: r | g << 8 | b << 16 | class id << 24 of the nearer of the voxel and object hits."""
+def _shade(vox, obj, obj_colour, cam: Camera, origin, underwater, view: float) -> chex.Array:
+    """uint32[H, W]: r | g << 8 | b << 16 | class id << 24 of the nearer of the voxel and object hits, fogged."""
     dx, dy, dz = _rays(cam)
     t_vox = _unpack_t(vox, view)
     colour = _voxel_colour(vox, origin, dx, dy, dz, view)
     seg = jnp.where(jnp.isfinite(t_vox), jnp.asarray(BLOCK_CLASS)[_field(vox, _VOX_BLOCK, 5)], SKY_CLASS)
     t = t_vox
-    if objs is not None:
+    if obj is not None:
         t_obj = _unpack_t(obj, view)
         obj_wins = t_obj < t_vox
-        obj_colour = _object_colour(obj, objs, cam, dx, dy, dz, view)
-        colour = [jnp.where(obj_wins, a, b) for a, b in zip(obj_colour, colour)]
-        seg = jnp.where(obj_wins, objs.seg[_field(obj, _OBJ_INDEX, 6)], seg)
+        colour = [jnp.where(obj_wins, a, b) for a, b in zip(_unpack_rgb(obj_colour), colour)]
+        seg = jnp.where(obj_wins, (obj_colour >> 24).astype(jnp.int32), seg)
         t = jnp.minimum(t_vox, t_obj)
     hit = jnp.isfinite(t)
     fog = jnp.clip((t - FOG_START * view) / ((1.0 - FOG_START) * view), 0.0, 1.0)
@@ -936,6 +1054,23 @@ def _shade(vox, obj, objs: _Objects | None, cam: Camera, origin, underwater, vie
         c = jnp.where(underwater, c * (1.0 - water) * 0.6 + UNDERWATER[ch] * (0.4 + 0.6 * water), c)
         packed = packed | (jnp.clip(jnp.round(c * 255.0), 0, 255).astype(jnp.uint32) << (8 * ch))
     return packed
+
+
+def _trace_rows(words, origin, dx, dy, dz, view: float, size_y: int, steps: int, width: int) -> chex.Array:
+    """float32[R] tracer hits of rays float32[R] laid out as image rows, traced a band of rows at a time so that
+    each band's loop state stays in cache and the band stops once all its rays are done."""
+    height = dx.shape[0] // width
+    rows = max(1, min(height, _CHUNK_RAYS // width))
+    while height % rows:
+        rows -= 1
+    chunks = height // rows
+    if chunks == 1:
+        return _trace_columns(words, origin, dx, dy, dz, view, size_y, steps)
+    hits = lax.map(
+        lambda ray: _trace_columns(words, origin, *ray, view, size_y, steps),
+        tuple(c.reshape(chunks, rows * width) for c in (dx, dy, dz)),
+    )
+    return hits.reshape(-1)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -980,31 +1115,22 @@ def render_view(
     inside = (ex >= 0) & (ex < crop_x) & (ey >= 0) & (ey < size_y) & (ez >= 0) & (ez < crop_z)
     eye_block = crop[jnp.clip(ex, 0, crop_x - 1), jnp.clip(ey, 0, size_y - 1), jnp.clip(ez, 0, crop_z - 1)]
     underwater = inside & (eye_block == BLOCK["water"])
-    stop_bits = jnp.where(underwater, jnp.uint32(_STOP_BITS & ~_WATER_BIT), jnp.uint32(_STOP_BITS))
-    words = _column_words(crop, stop_bits)
+    opaque_bits = jnp.where(underwater, jnp.uint32(_OPAQUE_BITS & ~_WATER_BIT), jnp.uint32(_OPAQUE_BITS))
+    words = _column_words(crop, opaque_bits)
 
     steps = int(math.ceil(view * math.sqrt(2.0))) + 2  # columns a diagonal ray crosses within the view distance
     dx, dy, dz = _rays(cam, (-1,))
-    rows = _ROW_CHUNK if _ROW_CHUNK and image_height % _ROW_CHUNK == 0 else image_height
-    chunks = image_height // rows
-
-    def trace_chunk(ray):
-        return _trace_columns(words, origin, *ray, view, size_y, steps)
-
-    if chunks == 1:
-        stops = trace_chunk((dx, dy, dz))
-    else:
-        stops = lax.map(trace_chunk, tuple(c.reshape(chunks, -1) for c in (dx, dy, dz)))
-        stops = tuple(s.reshape(-1) for s in stops)
-    vox = _materialize(lambda: _resolve_stops(stops, crop, origin, dx, dy, dz, view), cam.eye[0])
+    hits = _trace_rows(words, origin, dx, dy, dz, view, size_y, steps, image_width)
+    vox = _materialize(lambda: _resolve_hits(hits, crop, origin, dx, dy, dz, view), cam.eye[0])
     vox = vox.reshape(image_height, image_width)
 
     objs = _gather_objects(mobs, drops)
+    obj = obj_colour = None
     if objs.row.shape[0] > 0:
-        obj = _trace_objects(objs, cam, view)
-    else:
-        objs, obj = None, None
-    shaded = _materialize(lambda: _shade(vox, obj, objs, cam, origin, underwater, view), cam.eye[0])
+        tiles = _tiles(objs, cam, view)
+        obj = _trace_objects(objs, cam, tiles, view)
+        obj_colour = _materialize(lambda: _colour_objects(obj, objs, cam, tiles, view), cam.eye[0])
+    shaded = _materialize(lambda: _shade(vox, obj, obj_colour, cam, origin, underwater, view), cam.eye[0])
     rgb = jnp.stack([(shaded >> (8 * ch)) & jnp.uint32(0xFF) for ch in range(3)], axis=-1).astype(jnp.uint8)
     seg = (shaded >> 24).astype(jnp.int32)
     depth = _unpack_t(vox, view)

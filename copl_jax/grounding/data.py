@@ -1,0 +1,407 @@
+"""Pretraining data for the grounding model, made on the fly inside the jitted training step.
+
+Two sources, both pure JAX so a whole batch is drawn, rendered and captioned under ``jit``:
+
+- **Scenes** (``sample_scenes``): a random world of any biome from terrain pools made once (``make_scene_worlds``),
+  the agent at a random spawn column with a random pose (yaw anywhere, pitch mostly in {-30, 0, 30}), animals of all
+  eight kinds around it (mostly in view, 1.5-12 blocks away, random headings) and sometimes a dropped item. The
+  renderer's segmentation gives the ground truth: every word of ``VOCAB_WORDS`` whose classes cover at least half a
+  patch is a label (``labels``, for the multiple-instance loss), and up to three of them, foreground things first,
+  are written into a caption through varied templates ("there is a cow and a pig in the scene .").
+- **Expert clips** (``sample_clips``): 16-frame windows of the privileged expert doing an instruction of one of
+  ``CLIP_TASK_SETS``; the caption is that instruction, either as given ("hunt a cow") or in MineCLIP's long form
+  ("hunt a cow on plains with a diamond sword").
+
+Every object class of the world appears in pretraining, including those the policy never trains on (llama, horse,
+spider, mushroom cow, water, sand, dirt).
+
+    worlds = make_scene_worlds(seed=PRETRAIN_SEED)
+    batch = sample_scenes(key, worlds, 64)        # Scenes: rgb uint8[64, 40, 64, 3], seg, labels, tokens
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from copl_jax.grounding.targets import CLASS_WORD, TARGET_WORDS
+from copl_jax.grounding.tokenizer import BOS_ID, CONTEXT_LENGTH, EOS_ID, PAD_ID, WORD_ID, split_words, tokenize
+from copl_jax.world import expert, terrain
+from copl_jax.world.blocks import BIOME, BIOME_NAMES, NUM_ITEMS
+from copl_jax.world.classes import CLASS_NAMES, NUM_CLASSES
+from copl_jax.world.mob_types import MOB_HEALTH, NUM_MOB_KINDS
+from copl_jax.world.raycast import EYE_HEIGHT
+from copl_jax.world.render import render, render_view
+from copl_jax.world.state import DropState, EnvParams, MobState, WorldState
+
+# Terrain and keys of pretraining are seeded apart from evaluation (evaluate.EVAL_SEED) and from RL (make's seed 0).
+PRETRAIN_SEED = 1000
+
+# The object vocabulary of the multiple-instance loss: one word per kind of thing on screen (flower colours ->
+# "flower", log -> "tree"), the same list the confidence map's softmax competes over.
+VOCAB_WORDS: tuple[str, ...] = TARGET_WORDS
+NUM_WORDS = len(VOCAB_WORDS)
+# CLASS_TO_WORD[class id] -> index into VOCAB_WORDS
+CLASS_TO_WORD = np.array([VOCAB_WORDS.index(CLASS_WORD[name]) for name in CLASS_NAMES], np.int32)
+
+# Things a caption names before the ever-present background.
+_BACKGROUND_WORDS = ("sky", "grass", "stone", "bedrock", "tall grass")
+_MASS_NOUNS = ("sky", "grass", "dirt", "sand", "stone", "water", "leaves", "bedrock", "tall grass")
+_WORD_SLOT = 2  # tokens per word ("mushroom cow", "tall grass")
+_ITEM_SLOT = 1 + _WORD_SLOT  # article + word
+MAX_CAPTION_WORDS = 3
+
+# (prefix, suffix) around the object list "a cow", "a cow and a pig", "a cow , a pig and a sheep".
+CAPTION_TEMPLATES: tuple[tuple[str, str], ...] = (
+    ("", "."),
+    ("a photo of", "."),
+    ("a rendering of", "."),
+    ("a pixelated photo of", "."),
+    ("a video game scene with", "."),
+    ("there is", "in the scene ."),
+    ("this is", "in the scene ."),
+    ("a drawing of", "in a video game ."),
+    ("a bright photo of", "."),
+    ("blocks and", "on the ground ."),
+)
+
+# Scene sampling knobs.
+MOB_SLOTS = 8
+MOB_ALIVE_PROB = 0.6  # each slot holds an animal of a uniformly drawn kind with this chance
+MOB_IN_VIEW_PROB = 0.85  # else anywhere around the agent (an animal behind it, or at the image's edge)
+MOB_DISTANCE = (1.5, 12.0)  # blocks from the agent
+MOB_BEARING_SPREAD = 40.0  # degrees either side of the view direction (the horizontal half-FOV is about 48)
+DROP_SLOTS = 2
+DROP_PROB = 0.15
+PITCHES = (-30.0, 0.0, 30.0)
+PITCH_PROBS = (0.2, 0.6, 0.2)
+FREE_PITCH_PROB = 0.2  # else a pitch anywhere in +-FREE_PITCH
+FREE_PITCH = 40.0
+
+
+def _word_tokens(word: str) -> list[int]:
+    ids = [WORD_ID[w] for w in split_words(word)]
+    assert len(ids) <= _WORD_SLOT, word
+    return ids
+
+
+def _padded(ids: Sequence[int], size: int) -> list[int]:
+    # -1 marks filler that caption compaction removes
+    assert len(ids) <= size, (ids, size)
+    return list(ids) + [-1] * (size - len(ids))
+
+
+def _caption_tables():
+    item = np.array([_padded(([] if w in _MASS_NOUNS else [WORD_ID["a"]]) + _word_tokens(w), _ITEM_SLOT)
+                     for w in VOCAB_WORDS], np.int32)
+    item_len = (item >= 0).sum(-1).astype(np.int32)
+    pre_size = max(len(split_words(p)) for p, _ in CAPTION_TEMPLATES)
+    suf_size = max(len(split_words(s)) for _, s in CAPTION_TEMPLATES)
+    prefix = np.array([_padded([WORD_ID[w] for w in split_words(p)], pre_size) for p, _ in CAPTION_TEMPLATES],
+                      np.int32)
+    suffix = np.array([_padded([WORD_ID[w] for w in split_words(s)], suf_size) for _, s in CAPTION_TEMPLATES],
+                      np.int32)
+    return item, item_len, prefix, suffix
+
+
+_ITEM_TOKENS, _ITEM_LEN, _PREFIX_TOKENS, _SUFFIX_TOKENS = _caption_tables()
+_IS_FOREGROUND = np.array([w not in _BACKGROUND_WORDS for w in VOCAB_WORDS])
+
+
+# ------------------------------------------------------------------------------------------------------ captions
+def word_pixel_counts(seg: chex.Array) -> chex.Array:
+    """seg int32[..., H, W] -> int32[..., NUM_WORDS]: how many pixels each vocabulary word covers."""
+    onehot = jax.nn.one_hot(jnp.asarray(CLASS_TO_WORD)[seg], NUM_WORDS, dtype=jnp.int32)
+    return onehot.sum(axis=(-3, -2))
+
+
+def word_labels(seg: chex.Array, patch: int, min_patch_fraction: float = 0.5) -> tuple[chex.Array, chex.Array]:
+    """Image-level labels from the segmentation: (present bool[..., NUM_WORDS], known bool[..., NUM_WORDS]).
+
+    A word is present when its classes cover at least ``min_patch_fraction`` of a patch's pixels; a word with some
+    pixels but fewer than that is neither present nor absent (``known`` False), so a sliver at the image's edge
+    does not teach the model that the thing is missing."""
+    counts = word_pixel_counts(seg)
+    threshold = min_patch_fraction * patch * patch
+    present = counts >= threshold
+    return present, present | (counts == 0)
+
+
+def caption_tokens(key: chex.PRNGKey, present: chex.Array) -> chex.Array:
+    """One caption for an image with words ``present`` bool[NUM_WORDS] -> int32[CONTEXT_LENGTH].
+
+    Up to three present words, foreground things first in random order, then background; a template that fits
+    the context is drawn uniformly. An image with nothing present (it cannot happen: something covers every pixel)
+    would get the template's words alone."""
+    k_order, k_count, k_template = jax.random.split(key, 3)
+    priority = jnp.where(present, 1.0 + _IS_FOREGROUND + 0.9 * jax.random.uniform(k_order, (NUM_WORDS,)), 0.0)
+    order = jnp.argsort(-priority)[:MAX_CAPTION_WORDS]
+    available = jnp.minimum(present.sum(), MAX_CAPTION_WORDS)
+    # mostly as many words as there are (up to three); sometimes fewer, so short captions stay in the mix
+    wanted = jax.random.choice(k_count, jnp.arange(1, MAX_CAPTION_WORDS + 1), p=jnp.array([0.2, 0.3, 0.5]))
+    n = jnp.maximum(jnp.minimum(available, wanted), 1)
+
+    item_tokens = jnp.asarray(_ITEM_TOKENS)[order]  # [3, ITEM_SLOT]
+    used = jnp.arange(MAX_CAPTION_WORDS) < n
+    item_tokens = jnp.where(used[:, None], item_tokens, -1)
+    # "a cow and a pig", "a cow , a pig and a sheep"
+    joiner_2 = jnp.where(n == 2, WORD_ID["and"], jnp.where(n == 3, WORD_ID[","], -1))
+    joiner_3 = jnp.where(n == 3, WORD_ID["and"], -1)
+    body_len = jnp.sum(jnp.where(used, jnp.asarray(_ITEM_LEN)[order], 0)) + (n >= 2) + (n >= 3)
+
+    template_len = (jnp.asarray(_PREFIX_TOKENS) >= 0).sum(-1) + (jnp.asarray(_SUFFIX_TOKENS) >= 0).sum(-1)
+    fits = template_len + body_len + 2 <= CONTEXT_LENGTH
+    template = jax.random.categorical(k_template, jnp.where(fits, 0.0, -jnp.inf))
+    parts = jnp.concatenate([
+        jnp.array([BOS_ID]), jnp.asarray(_PREFIX_TOKENS)[template], item_tokens[0], joiner_2[None], item_tokens[1],
+        joiner_3[None], item_tokens[2], jnp.asarray(_SUFFIX_TOKENS)[template], jnp.array([EOS_ID]),
+    ])
+    return _compact(parts)
+
+
+def _compact(parts: chex.Array) -> chex.Array:
+    """int32[N] with -1 fillers -> int32[CONTEXT_LENGTH]: the real tokens in order, then padding."""
+    keep = parts >= 0
+    order = jnp.argsort(~keep, stable=True)  # real tokens first, order kept
+    tokens = jnp.where(keep[order], parts[order], PAD_ID)
+    if tokens.shape[0] < CONTEXT_LENGTH:
+        tokens = jnp.pad(tokens, (0, CONTEXT_LENGTH - tokens.shape[0]), constant_values=PAD_ID)
+    return tokens[:CONTEXT_LENGTH]
+
+
+# ------------------------------------------------------------------------------------------------------ scenes
+@struct.dataclass
+class SceneWorlds:
+    """Terrain pools of every biome, stacked: N = biomes x pool worlds."""
+
+    blocks: chex.Array  # uint8[N, X, Y, Z]
+    ground_height: chex.Array  # int32[N, X, Z]
+    spawnable: chex.Array  # bool[N, X, Z]
+    spawn_columns: chex.Array  # int32[N, C, 2]
+    biome: chex.Array  # int32[N]
+    log_weight: chex.Array  # float32[N]: how often each world is drawn (log, unnormalised)
+    image_height: int = struct.field(pytree_node=False, default=40)
+    image_width: int = struct.field(pytree_node=False, default=64)
+    vertical_fov: float = struct.field(pytree_node=False, default=70.0)
+    view_distance: float = struct.field(pytree_node=False, default=24.0)
+
+
+# River worlds are drawn twice as often: water, sand and dirt only show there, and only near the bank.
+BIOME_WEIGHT = {"plains": 1.0, "forest": 1.0, "flower_forest": 1.0, "river": 2.0}
+
+
+def make_scene_worlds(seed: int = PRETRAIN_SEED, pool_size: int = 16, world_size: int = 64, world_height: int = 24,
+                      biomes: Sequence[str] = BIOME_NAMES, image_hw: tuple[int, int] = (40, 64)) -> SceneWorlds:
+    """``pool_size`` worlds of each biome, generated once (make's generator, seeded by ``seed`` and the biome)."""
+    shape = (world_size, world_height, world_size)
+    pools = [terrain.generate_pool(jax.random.fold_in(jax.random.PRNGKey(seed), BIOME[b]), BIOME[b], shape,
+                                   pool_size) for b in biomes]
+    return SceneWorlds(
+        blocks=jnp.concatenate([p.blocks for p in pools]),
+        ground_height=jnp.concatenate([p.ground_height for p in pools]),
+        spawnable=jnp.concatenate([p.spawnable for p in pools]),
+        spawn_columns=jnp.concatenate([p.spawn_columns for p in pools]),
+        biome=jnp.asarray(np.repeat([BIOME[b] for b in biomes], pool_size), jnp.int32),
+        log_weight=jnp.asarray(np.log(np.repeat([BIOME_WEIGHT[b] for b in biomes], pool_size)), jnp.float32),
+        image_height=image_hw[0],
+        image_width=image_hw[1],
+    )
+
+
+@struct.dataclass
+class Scenes:
+    rgb: chex.Array  # uint8[B, H, W, 3]
+    seg: chex.Array  # int32[B, H, W], class ids
+    labels: chex.Array  # bool[B, NUM_WORDS]: the word covers at least half a patch
+    known: chex.Array  # bool[B, NUM_WORDS]: labelled present or fully absent (slivers are unknown)
+    tokens: chex.Array  # int32[B, CONTEXT_LENGTH]: the caption
+    biome: chex.Array  # int32[B]
+
+
+def _forward_xz(yaw_deg: chex.Array) -> tuple[chex.Array, chex.Array]:
+    # yaw 0 looks along +z and grows turning right (towards -x): forward = (-sin, cos)
+    r = jnp.deg2rad(yaw_deg)
+    return -jnp.sin(r), jnp.cos(r)
+
+
+def sample_pose(key: chex.PRNGKey, worlds: SceneWorlds) -> tuple[chex.Array, chex.Array, chex.Array, chex.Array]:
+    """(world index int32[], feet position float32[3], yaw float32[], pitch float32[])."""
+    k_world, k_col, k_yaw, k_pitch, k_free, k_use_free = jax.random.split(key, 6)
+    world = jax.random.categorical(k_world, worlds.log_weight)
+    columns = worlds.spawn_columns[world]
+    col = columns[jax.random.randint(k_col, (), 0, columns.shape[0])]
+    ground = worlds.ground_height[world]
+    pos = jnp.array([col[0] + 0.5, ground[col[0], col[1]], col[1] + 0.5], jnp.float32)
+    yaw = jax.random.uniform(k_yaw, (), minval=0.0, maxval=360.0)
+    pitch = jax.random.choice(k_pitch, jnp.asarray(PITCHES), p=jnp.asarray(PITCH_PROBS))
+    free = jax.random.uniform(k_free, (), minval=-FREE_PITCH, maxval=FREE_PITCH)
+    pitch = jnp.where(jax.random.uniform(k_use_free) < FREE_PITCH_PROB, free, pitch)
+    return world, pos, yaw, pitch
+
+
+def _place_on_ground(key, worlds: SceneWorlds, world, agent_pos, yaw, n, distance, in_view_prob, spread):
+    """n spots on the ground around the agent: float32[n, 3] feet positions, bool[n] on free land."""
+    k_view, k_bearing, k_any, k_dist = jax.random.split(key, 4)
+    in_view = jax.random.uniform(k_view, (n,)) < in_view_prob
+    bearing = jnp.where(in_view, yaw + jax.random.uniform(k_bearing, (n,), minval=-spread, maxval=spread),
+                        jax.random.uniform(k_any, (n,), minval=0.0, maxval=360.0))
+    dist = jax.random.uniform(k_dist, (n,), minval=distance[0], maxval=distance[1])
+    fx, fz = _forward_xz(bearing)
+    size_x, size_z = worlds.ground_height.shape[1:]
+    x = jnp.clip(agent_pos[0] + dist * fx, 1.0, size_x - 1.0)
+    z = jnp.clip(agent_pos[2] + dist * fz, 1.0, size_z - 1.0)
+    ix, iz = jnp.floor(x).astype(jnp.int32), jnp.floor(z).astype(jnp.int32)
+    y = worlds.ground_height[world, ix, iz].astype(jnp.float32)
+    return jnp.stack([x, y, z], -1), worlds.spawnable[world, ix, iz]
+
+
+def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds) -> tuple:
+    """A random scene: (blocks uint8[X, Y, Z], mobs, drops, eye float32[3], yaw, pitch, world index) ready for
+    ``render_view``."""
+    k_pose, k_kind, k_alive, k_mobpos, k_heading, k_drop, k_dropitem, k_droppos = jax.random.split(key, 8)
+    world, pos, yaw, pitch = sample_pose(k_pose, worlds)
+    kind = jax.random.randint(k_kind, (MOB_SLOTS,), 0, NUM_MOB_KINDS)
+    mob_pos, mob_ok = _place_on_ground(k_mobpos, worlds, world, pos, yaw, MOB_SLOTS, MOB_DISTANCE,
+                                       MOB_IN_VIEW_PROB, MOB_BEARING_SPREAD)
+    # animals only on free land (not in a trunk, a canopy or the river)
+    alive = (jax.random.uniform(k_alive, (MOB_SLOTS,)) < MOB_ALIVE_PROB) & mob_ok
+    mobs = MobState(
+        kind=kind, pos=mob_pos, heading=jax.random.uniform(k_heading, (MOB_SLOTS,), minval=0.0, maxval=360.0),
+        health=jnp.asarray(MOB_HEALTH)[kind], hurt_timer=jnp.zeros(MOB_SLOTS, jnp.int32),
+        panic_timer=jnp.zeros(MOB_SLOTS, jnp.int32), wander_timer=jnp.zeros(MOB_SLOTS, jnp.int32), alive=alive,
+        sheared=jnp.zeros(MOB_SLOTS, bool),
+    )
+    drop_pos, drop_ok = _place_on_ground(k_droppos, worlds, world, pos, yaw, DROP_SLOTS, (1.5, 5.0), 1.0,
+                                         MOB_BEARING_SPREAD)
+    drops = DropState(
+        item=jax.random.randint(k_dropitem, (DROP_SLOTS,), 1, NUM_ITEMS), pos=drop_pos,
+        age=jnp.zeros(DROP_SLOTS, jnp.int32),
+        alive=(jax.random.uniform(k_drop, (DROP_SLOTS,)) < DROP_PROB) & drop_ok,
+    )
+    eye = pos + jnp.array([0.0, EYE_HEIGHT, 0.0], jnp.float32)
+    return worlds.blocks[world], mobs, drops, eye, yaw, pitch, world
+
+
+def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int) -> Scenes:
+    """One rendered, labelled and captioned random scene (unbatched fields of ``Scenes``)."""
+    k_scene, k_caption = jax.random.split(key)
+    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds)
+    frame = render_view(blocks, mobs, drops, eye, yaw, pitch, image_height=worlds.image_height,
+                        image_width=worlds.image_width, vertical_fov=worlds.vertical_fov,
+                        view_distance=worlds.view_distance)
+    labels, known = word_labels(frame.seg, patch)
+    return Scenes(frame.rgb, frame.seg, labels, known, caption_tokens(k_caption, labels), worlds.biome[world])
+
+
+def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int = 4) -> Scenes:
+    """``batch`` scenes: rgb uint8[B, H, W, 3], seg int32[B, H, W], labels/known bool[B, NUM_WORDS],
+    tokens int32[B, CONTEXT_LENGTH], biome int32[B]."""
+    return jax.vmap(lambda k: sample_scene(k, worlds, patch))(jax.random.split(key, batch))
+
+
+# ------------------------------------------------------------------------------------------------------ clips
+# Task sets whose instructions the expert plays for video-text pairs: the eight hunting instructions. Each task set
+# is its own environment graph and costs about a minute of compile time on this machine, so the harvest sets are
+# left out of the shipped run (pass others to ``make_clip_sources``).
+CLIP_TASK_SETS = ("hunting", "hunting_unseen")
+CLIP_FRAMES = 16  # MineCLIP's window
+CLIP_WARMUP = 4  # expert steps before the window, so clips are not all the first turn after reset
+_TOOL_WORDS = {"none": "", "diamond_sword": "a diamond sword", "bucket": "a bucket", "shears": "shears",
+               "golden_axe": "a golden axe", "diamond_shovel": "a diamond shovel"}
+
+
+def long_instruction(text: str, biome: str, held_item: str) -> str:
+    """MineCLIP's prompt form: "hunt a cow" -> "hunt a cow on plains with a diamond sword"."""
+    tool = _TOOL_WORDS[held_item]
+    return f"{text} on {biome.replace('_', ' ')}" + (f" with {tool}" if tool else "")
+
+
+def instruction_captions(task_sets: Sequence[str] = CLIP_TASK_SETS) -> tuple[str, ...]:
+    """Every caption a clip can get: each instruction of ``task_sets`` in its short and long form."""
+    from copl_jax.world.tasks import TASKS
+
+    texts = []
+    for name in task_sets:
+        for ins in TASKS[name]:
+            texts += [ins.text, long_instruction(ins.text, ins.biome, ins.held_item)]
+    return tuple(dict.fromkeys(texts))
+
+
+@struct.dataclass
+class ClipSource:
+    """One task set's environment for expert clips; ``caption_ids`` maps its task ids to ``instruction_captions``."""
+
+    params: EnvParams
+    caption_ids: chex.Array  # int32[T, 2]: (short, long) caption row of each instruction of the set
+
+
+def make_clip_sources(seed: int = PRETRAIN_SEED, pool_size: int = 8, task_sets: Sequence[str] = CLIP_TASK_SETS
+                      ) -> tuple[tuple, tuple[ClipSource, ...]]:
+    """(envs, sources): one environment per task set, terrain seeded by ``seed``; caption rows index
+    ``instruction_captions(task_sets)``."""
+    from copl_jax.world import make
+
+    captions = instruction_captions(task_sets)
+    envs, sources = [], []
+    for name in task_sets:
+        env, params = make(name, seed=seed, pool_size=pool_size)
+        ids = [[captions.index(i.text), captions.index(long_instruction(i.text, i.biome, i.held_item))]
+               for i in env.instructions]
+        envs.append(env)
+        sources.append(ClipSource(params, jnp.asarray(ids, jnp.int32)))
+    return tuple(envs), tuple(sources)
+
+
+def expert_clip(key: chex.PRNGKey, env, params: EnvParams, frames: int = CLIP_FRAMES, warmup: int = CLIP_WARMUP,
+                image_hw: tuple[int, int] | None = None) -> tuple[chex.Array, chex.Array]:
+    """The expert plays a fresh episode: (rgb uint8[frames, H, W, 3], task_id int32[]) after ``warmup`` steps."""
+    if image_hw is not None:
+        params = params.replace(image_height=image_hw[0], image_width=image_hw[1])
+    k_reset, k_run = jax.random.split(key)
+    state = env.reset_state(k_reset, params)
+
+    def step(state: WorldState, k):
+        k_act, k_env = jax.random.split(k)
+        action = expert.act(k_act, state, params)
+        _, state, *_ = env.step_env(k_env, state, action, params)
+        return state, None
+
+    keys = jax.random.split(k_run, warmup + frames)
+    state, _ = jax.lax.scan(step, state, keys[:warmup])
+
+    def rendered_step(state, k):
+        rgb, _ = render(state, params)
+        return step(state, k)[0], rgb
+
+    _, rgb = jax.lax.scan(rendered_step, state, keys[warmup:])
+    return rgb, state.task_id
+
+
+def sample_clips(key: chex.PRNGKey, envs, sources: Sequence[ClipSource], per_source: int,
+                 image_hw: tuple[int, int]) -> tuple[chex.Array, chex.Array]:
+    """``per_source`` clips from each source: (rgb uint8[E, 16, H, W, 3], caption row int32[E]), E = sources x
+    per_source; each clip's caption is its instruction in the short or the long form, at random."""
+    rgbs, captions = [], []
+    for i, (env, source) in enumerate(zip(envs, sources)):
+        k_clip, k_form = jax.random.split(jax.random.fold_in(key, i))
+        rgb, task = jax.vmap(lambda k: expert_clip(k, env, source.params, image_hw=image_hw))(
+            jax.random.split(k_clip, per_source))
+        form = jax.random.bernoulli(k_form, 0.5, (per_source,)).astype(jnp.int32)
+        rgbs.append(rgb)
+        captions.append(source.caption_ids[task, form])
+    return jnp.concatenate(rgbs), jnp.concatenate(captions)
+
+
+def caption_table() -> np.ndarray:
+    """int32[len(instruction_captions()), CONTEXT_LENGTH]: the tokens of every clip caption."""
+    return tokenize(list(instruction_captions()))
+
+
+assert math.isclose(sum(PITCH_PROBS), 1.0)
+assert NUM_CLASSES == len(CLASS_TO_WORD)

@@ -1,0 +1,398 @@
+"""Evaluation of a grounding model on frames and expert episodes from seeds never used in pretraining.
+
+    python -m copl_jax.grounding.evaluate                       # shipped weights -> experiments/results/grounding.md
+    python -m copl_jax.grounding.evaluate weights=runs/x/export frames=256 episodes=4
+
+Per target word, split into the targets the policy trains on and those it never sees:
+- detection (the paper's appendix rule): a (frame, word) pair counts when the word's classes cover at least one
+  patch worth of pixels; it is found when the denoised map (``denoise``, tau 0.2) marks a patch the object touches.
+  Goal >= 90 %.
+- false positives: the share of marked patches with none of the target on them, over all frames. Goal <= 5 %.
+- IoU of the denoised map with the ground-truth patch mask (patches at least half covered), mean over counted
+  pairs. Goal >= 0.5.
+- zero-shot classification of the eight animals from the image embedding (frames showing exactly one kind).
+- Spearman correlation with the target distance along expert episodes of hunting tasks, over steps with the target
+  in view: the focal reward on the denoised map, and MineCLIP's reward on the last 16 frames (paper: focal -0.70
+  to -0.84, MineCLIP -0.37 to -0.59).
+Pictures of a frame, its raw map, its denoised map and the ground truth for every word go to docs/images/grounding/.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.stats import spearmanr
+
+from copl_jax.grounding import data
+from copl_jax.grounding.clip import (GroundingParams, clamped_logit_scale, embed_words, encode_frames, encode_video,
+                                     target_embeddings, task_confidence_maps)
+from copl_jax.grounding.clip import encode_text
+from copl_jax.grounding.confidence import denoise, oracle_confidence_map
+from copl_jax.grounding.tokenizer import tokenize
+from copl_jax.grounding.targets import extract_target, target_class_ids
+from copl_jax.rewards import clip_reward, focal_reward, gaussian_kernel
+from copl_jax.world import VoxelWorld
+from copl_jax.world.expert import act as expert_act
+
+EVAL_SEED = 2024  # terrain and keys; pretraining uses data.PRETRAIN_SEED, RL make()'s default 0
+SEEN_TARGETS = ("cow", "sheep", "pig", "chicken", "flower", "leaves", "tree")
+UNSEEN_TARGETS = ("mushroom cow", "spider", "llama", "horse", "water", "sand", "dirt")
+EVAL_TARGETS = SEEN_TARGETS + UNSEEN_TARGETS
+ANIMALS = ("cow", "sheep", "pig", "chicken", "mushroom cow", "spider", "llama", "horse")
+HUNT_ANIMALS = ("cow", "sheep", "pig", "chicken")  # the paper's correlation study
+GOALS = {"detection": 0.90, "false_positive": 0.05, "iou": 0.5}
+
+MINECLIP_PROMPT = "hunt a {} on plains with a diamond sword"
+# 31 negative prompts for MineCLIP's softmax: the other animals' hunting prompts, the other instructions of the
+# paper and other things a player may do; none of them leads to the prompt's own animal (filtered per task).
+_OTHER_PROMPTS = (
+    "milk a cow", "shear a sheep", "harvest a flower", "harvest leaves", "chop a tree", "harvest water",
+    "shear a mushroom cow", "collect sand", "collect dirt", "look at the sky", "go near the water", "dig sand",
+    "mine stone", "pick a flower", "gather wood", "get wool", "obtain an egg", "break a block", "find a tree",
+    "collect seeds", "go to the river", "look at the ground", "dig dirt", "find a mushroom", "approach a tree",
+    "get some leaves", "collect water with a bucket", "mine cobblestone", "find a horse", "kill a spider",
+    "attack a llama", "harvest a mushroom", "go into the forest",
+)
+
+
+def negative_prompts(animal: str) -> tuple[str, ...]:
+    """31 prompts that compete with ``MINECLIP_PROMPT.format(animal)``."""
+    others = [MINECLIP_PROMPT.format(a) for a in ANIMALS if a != animal]
+    extra = [p for p in _OTHER_PROMPTS if _leads_to(p) != animal]  # "milk a cow" is no negative for the cow
+    return tuple((others + extra)[:31])
+
+
+def _leads_to(prompt: str) -> str:
+    try:
+        return extract_target(prompt)
+    except ValueError:  # names no target ("go into the forest")
+        return ""
+
+
+# ------------------------------------------------------------------------------------------------ metric functions
+def grounding_counts(denoised: chex.Array, fraction: chex.Array) -> dict[str, np.ndarray]:
+    """Per-frame counts for one target word.
+
+    denoised float/bool[N, Hp, Wp] (1 = marked), fraction float[N, Hp, Wp] (share of each patch's pixels showing
+    the target, ``oracle_confidence_map``) -> dict of arrays [N]: counted (covers >= one patch of pixels), found
+    (a marked patch touches it), marked (patches marked), false (marked patches with none of it), iou (marked vs
+    patches at least half covered; nan where the union is empty)."""
+    d = np.asarray(denoised) > 0.5
+    f = np.asarray(fraction)
+    touches = f > 0
+    gt = f >= 0.5
+    inter = (d & gt).sum((-2, -1))
+    union = (d | gt).sum((-2, -1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union > 0, inter / np.maximum(union, 1), np.nan)
+    return {
+        "counted": f.sum((-2, -1)) >= 1.0,
+        "found": (d & touches).any((-2, -1)),
+        "marked": d.sum((-2, -1)),
+        "false": (d & ~touches).sum((-2, -1)),
+        "iou": iou,
+    }
+
+
+def summarise_counts(c: dict[str, np.ndarray]) -> dict[str, float]:
+    """Detection rate, false-positive share and mean IoU over counted frames from ``grounding_counts``."""
+    counted = c["counted"]
+    n = int(counted.sum())
+    marked = int(c["marked"].sum())
+    return {
+        "objects": n,
+        "detection": float(c["found"][counted].mean()) if n else float("nan"),
+        "false_positive": float(c["false"].sum() / marked) if marked else 0.0,
+        "iou": float(np.nan_to_num(c["iou"][counted], nan=0.0).mean()) if n else float("nan"),
+        "marked_patches": marked,
+    }
+
+
+# ------------------------------------------------------------------------------------------------ frame metrics
+def _class_ids(word: str, size: int = 4) -> np.ndarray:
+    ids = list(target_class_ids(word))
+    return np.array(ids + [-1] * (size - len(ids)), np.int32)
+
+
+@jax.jit
+def _frame_outputs(params: GroundingParams, words, rgb, seg, class_ids):
+    image_emb, patch_emb = encode_frames(params, rgb)
+    maps = jax.vmap(lambda i: task_confidence_maps(patch_emb, words, i))(jnp.arange(len(words.targets)))
+    patch = params.image.config.patch
+    fractions = jax.vmap(lambda ids: oracle_confidence_map(seg, ids, patch))(class_ids)
+    return image_emb, maps.confidence, denoise(*maps), fractions
+
+
+def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED, chunk: int = 128,
+                    pool_size: int = 8) -> dict[str, Any]:
+    """Detection / false positives / IoU per target and zero-shot animal classification on random scenes."""
+    cfg = params.image.config
+    worlds = data.make_scene_worlds(seed, pool_size, image_hw=cfg.image_hw)
+    words = target_embeddings(params, EVAL_TARGETS)
+    class_ids = jnp.asarray(np.stack([_class_ids(w) for w in EVAL_TARGETS]))
+    sample = jax.jit(lambda k: data.sample_scenes(k, worlds, chunk, cfg.patch))
+    animal_text = embed_words(params, ANIMALS)
+    counts = {w: [] for w in EVAL_TARGETS}
+    keep = {"rgb": [], "confidence": [], "denoised": [], "fraction": []}
+    cls_true, cls_pred = [], []
+    key = jax.random.PRNGKey(seed)
+    for i in range((frames + chunk - 1) // chunk):
+        scenes = sample(jax.random.fold_in(key, i))
+        image_emb, conf, den, frac = _frame_outputs(params, words, scenes.rgb, scenes.seg, class_ids)
+        conf, den, frac = np.asarray(conf), np.asarray(den), np.asarray(frac)
+        for j, w in enumerate(EVAL_TARGETS):
+            counts[w].append(grounding_counts(den[j], frac[j]))
+        if i == 0:
+            keep = {"rgb": np.asarray(scenes.rgb), "confidence": conf, "denoised": den, "fraction": frac}
+        # zero-shot: frames where exactly one kind of animal covers at least a patch of pixels
+        pixels = np.asarray(data.word_pixel_counts(scenes.seg))[:, [data.VOCAB_WORDS.index(a) for a in ANIMALS]]
+        shown = pixels >= cfg.patch ** 2
+        single = shown.sum(-1) == 1
+        video = np.asarray(encode_video(params, image_emb[:, None]))
+        sims = _unit_np(video) @ _unit_np(np.asarray(animal_text)).T
+        cls_true.append(shown.argmax(-1)[single])
+        cls_pred.append(sims.argmax(-1)[single])
+    per_word = {}
+    for w in EVAL_TARGETS:
+        merged = {k: np.concatenate([c[k] for c in counts[w]]) for k in counts[w][0]}
+        per_word[w] = summarise_counts(merged)
+    t, p = np.concatenate(cls_true), np.concatenate(cls_pred)
+    classification = {"frames": int(t.size), "accuracy": float((t == p).mean()) if t.size else float("nan"),
+                      "per_animal": {a: float((p[t == k] == k).mean()) if (t == k).any() else float("nan")
+                                     for k, a in enumerate(ANIMALS)}}
+    return {"per_word": per_word, "classification": classification, "examples": keep,
+            "frames": frames, "seed": seed}
+
+
+def _unit_np(x):
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+# ------------------------------------------------------------------------------------------------ reward correlation
+def expert_episodes(animal: str, episodes: int, steps: int, seed: int = EVAL_SEED, image_hw=(40, 64)):
+    """The expert hunting ``animal``: rgb uint8[E, T, H, W, 3] (observation after each action), distance and
+    in-view [E, T], and the episode-start flag [E, T] (True where the frame is the first after a reset)."""
+    from copl_jax.world import make
+
+    _, params = make(f"hunt_{animal.replace(' ', '_')}", seed=seed, render=True, pool_size=8,
+                     image_height=image_hw[0], image_width=image_hw[1])
+    return _run_expert(_EVAL_ENV, params, jax.random.split(jax.random.PRNGKey(seed + 1), episodes), steps)
+
+
+_EVAL_ENV = VoxelWorld((), "grounding-eval")
+
+
+@partial(jax.jit, static_argnames=("env", "steps"))
+def _run_expert(env, params, keys, steps):
+    # env is static and hashed by identity, params are traced: one env object (VoxelWorld's methods read only
+    # params) lets every single hunting task share one compile
+    def one(key):
+        _, state = env.reset(jax.random.fold_in(key, 0), params)
+
+        def body(carry, k):
+            state, first = carry
+            k_act, k_env = jax.random.split(k)
+            _, state, _, term, trunc, info = env.step(k_env, state, expert_act(k_act, state, params), params)
+            done = term | trunc
+            # the frame after the action is info's final_observation; a done step's distance is still the old
+            # episode's, and the next frame starts a new one
+            row = (info["final_observation"].rgb, info["target_distance"], info["target_in_view"], first)
+            return (state, done), row
+
+        _, rows = jax.lax.scan(body, (state, jnp.bool_(True)), jax.random.split(key, steps))
+        return rows
+
+    return jax.vmap(one)(keys)
+
+
+def _windows(image_emb: np.ndarray, first: np.ndarray, blank: np.ndarray, length: int = 16) -> np.ndarray:
+    """image_emb [E, T, D], first bool[E, T] -> [E, T, length, D]: each step's last ``length`` frames of its own
+    episode, padded at the front with the embedding of an all-zero image (MineCLIP's padding)."""
+    e, t, d = image_emb.shape
+    out = np.broadcast_to(blank, (e, t, length, d)).copy()
+    for i in range(e):
+        start = 0
+        for s in range(t):
+            if first[i, s]:
+                start = s
+            lo = max(start, s - length + 1)
+            out[i, s, length - (s - lo + 1):] = image_emb[i, lo:s + 1]
+    return out
+
+
+def evaluate_rewards(params: GroundingParams, episodes: int, steps: int, seed: int = EVAL_SEED) -> dict[str, Any]:
+    """Spearman correlation of the focal and MineCLIP rewards with target distance, steps with the target in view."""
+    cfg = params.image.config
+    kernel = gaussian_kernel(*cfg.grid)
+    blank = np.asarray(jax.jit(encode_frames)(params, jnp.zeros((1, *cfg.image_hw, 3), jnp.uint8))[0])[0]
+    words = target_embeddings(params, HUNT_ANIMALS)
+    enc = jax.jit(encode_frames)
+    video = jax.jit(encode_video)
+    results = {}
+    for a_index, animal in enumerate(HUNT_ANIMALS):
+        rgb, distance, in_view, first = (np.asarray(x) for x in expert_episodes(animal, episodes, steps, seed,
+                                                                                cfg.image_hw))
+        flat = rgb.reshape(-1, *rgb.shape[2:])
+        image_emb, patch_emb = enc(params, jnp.asarray(flat))
+        maps = task_confidence_maps(patch_emb, words, a_index)
+        focal = np.asarray(focal_reward(denoise(*maps), kernel)).reshape(distance.shape)
+        win = _windows(np.asarray(image_emb).reshape(*distance.shape, -1), first, blank)
+        vid = np.asarray(video(params, jnp.asarray(win.reshape(-1, *win.shape[2:])))).reshape(*distance.shape, -1)
+        prompts = [MINECLIP_PROMPT.format(animal), *negative_prompts(animal)]
+        prompt_emb = np.asarray(jax.jit(encode_text)(params, jnp.asarray(tokenize(prompts))))
+        mineclip = np.asarray(clip_reward(jnp.asarray(vid), jnp.asarray(prompt_emb), clamped_logit_scale(params)))
+        sel = in_view & np.isfinite(distance)
+        row = {"steps_in_view": int(sel.sum())}
+        for name, r in (("focal", focal), ("mineclip", mineclip)):
+            # undefined (nan) when the reward is constant over those steps, e.g. 0 everywhere
+            varies = sel.sum() > 2 and np.ptp(r[sel]) > 0
+            row[name] = float(spearmanr(r[sel], distance[sel]).statistic) if varies else float("nan")
+            row[f"{name}_nonzero"] = float((r[sel] > 0).mean()) if sel.any() else float("nan")
+        results[animal] = row
+    return results
+
+
+# ------------------------------------------------------------------------------------------------ pictures, report
+def save_pictures(examples: dict[str, np.ndarray], directory: Path) -> list[Path]:
+    """One PNG per target: frame, raw map, denoised map, ground-truth mask (the example with the median coverage
+    among the frames that show the target)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for j, word in enumerate(EVAL_TARGETS):
+        frac = examples["fraction"][j]
+        cover = frac.sum((-2, -1))
+        shown = np.flatnonzero(cover >= 1.0)
+        if shown.size == 0:
+            continue
+        i = shown[np.argsort(cover[shown])[shown.size // 2]]
+        fig, axes = plt.subplots(1, 4, figsize=(10, 1.9))
+        panels = [(examples["rgb"][i], "frame"), (examples["confidence"][j, i], "confidence"),
+                  (examples["denoised"][j, i], "denoised (tau 0.2)"), (frac[i] >= 0.5, "ground truth")]
+        for ax, (img, title) in zip(axes, panels):
+            if img.ndim == 2:
+                ax.imshow(img, vmin=0, vmax=1, cmap="viridis", interpolation="nearest")
+            else:
+                ax.imshow(img, interpolation="nearest")
+            ax.set_title(title, fontsize=8)
+            ax.axis("off")
+        fig.suptitle(f'"{word}"', fontsize=9)
+        fig.tight_layout()
+        path = directory / f"{word.replace(' ', '_')}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _fmt(x: float, pct: bool = True) -> str:
+    if x != x:
+        return "n/a"
+    return f"{100 * x:.1f}%" if pct else f"{x:.2f}"
+
+
+def report(frames: dict[str, Any], rewards: dict[str, Any], meta: dict[str, Any], image_dir: str) -> str:
+    lines = ["# Grounding evaluation", "",
+             f"Weights: `{meta['weights']}` ({meta.get('steps', '?')} pretraining steps). Frames: {frames['frames']} "
+             f"random scenes on terrain seed {frames['seed']} (pretraining used seed {data.PRETRAIN_SEED}); "
+             f"episodes: expert hunting on seed {meta['seed']}. Made by `{meta['command']}` in "
+             f"{meta['wall_s']:.0f} s.", "",
+             "Goals: detection >= 90 %, false-positive patches <= 5 %, IoU >= 0.5 (misses in **bold**).", "",
+             "| target | split | objects | detection | false-positive patches | IoU |", "|---|---|---|---|---|---|"]
+    for split, words in (("RL-seen", SEEN_TARGETS), ("RL-unseen", UNSEEN_TARGETS)):
+        for w in words:
+            r = frames["per_word"][w]
+
+            def cell(name, pct=True, higher=True):
+                v = r[name]
+                miss = v == v and ((v < GOALS[name]) if higher else (v > GOALS[name]))
+                s = _fmt(v, pct)
+                return f"**{s}**" if miss else s
+
+            lines.append(f"| {w} | {split} | {r['objects']} | {cell('detection')} | "
+                         f"{cell('false_positive', higher=False)} | {cell('iou', pct=False)} |")
+    for split, words in (("RL-seen", SEEN_TARGETS), ("RL-unseen", UNSEEN_TARGETS)):
+        rs = [frames["per_word"][w] for w in words]
+        lines.append(f"| *mean {split}* | | {sum(r['objects'] for r in rs)} | "
+                     f"{_fmt(np.nanmean([r['detection'] for r in rs]))} | "
+                     f"{_fmt(np.nanmean([r['false_positive'] for r in rs]))} | "
+                     f"{_fmt(np.nanmean([r['iou'] for r in rs]), False)} |")
+    c = frames["classification"]
+    lines += ["", f"Zero-shot classification of the eight animals (image embedding vs the animal words, "
+              f"{c['frames']} frames showing exactly one kind): **{_fmt(c['accuracy'])}**", "",
+              "| " + " | ".join(ANIMALS) + " |", "|" + "---|" * len(ANIMALS),
+              "| " + " | ".join(_fmt(c["per_animal"][a]) for a in ANIMALS) + " |", "",
+              "Spearman correlation of the reward with the target distance along expert episodes (steps with the "
+              "target in view; paper: focal -0.70 to -0.84, MineCLIP -0.37 to -0.59). `nonzero` is the share of "
+              "those steps where the reward is above 0.", "",
+              "| task | steps in view | focal | focal nonzero | MineCLIP-style | MineCLIP nonzero |",
+              "|---|---|---|---|---|---|"]
+    for animal, r in rewards.items():
+        lines.append(f"| hunt a {animal} | {r['steps_in_view']} | {_fmt(r['focal'], False)} | "
+                     f"{_fmt(r['focal_nonzero'])} | {_fmt(r['mineclip'], False)} | {_fmt(r['mineclip_nonzero'])} |")
+    if image_dir:
+        lines += ["", f"Confidence maps (frame, raw map, denoised map, ground truth) per target: `{image_dir}/`.", ""]
+        lines += [f"![{w}](../../{image_dir}/{w.replace(' ', '_')}.png)" for w in EVAL_TARGETS]
+    return "\n".join(lines) + "\n"
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    weights: str = ""  # a directory with grounding.npz + manifest.json; "" = the shipped assets
+    frames: int = 512
+    episodes: int = 8
+    steps: int = 120
+    seed: int = EVAL_SEED
+    out: str = "experiments/results/grounding.md"
+    images: str = "docs/images/grounding"
+    update_manifest: bool = True  # write the figures into the weights' manifest
+    rewards: bool = True  # the expert-episode correlations (false: frames only, for quick comparisons)
+
+
+def summary(frames: dict[str, Any], rewards: dict[str, Any]) -> dict[str, Any]:
+    """The figures a manifest records."""
+    return {"seed": frames["seed"], "frames": frames["frames"],
+            "per_word": frames["per_word"], "classification": frames["classification"],
+            "spearman": rewards}
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    from copl_jax.grounding.pretrain import parse_key_values
+    from copl_jax.grounding.pretrained import ASSETS, load_pretrained, read_manifest, write_manifest
+
+    cfg = parse_key_values(EvalConfig, sys.argv[1:] if argv is None else argv)
+    directory = Path(cfg.weights) if cfg.weights else ASSETS
+    params = load_pretrained(directory)
+    manifest = read_manifest(directory)
+    t0 = time.time()
+    frames = evaluate_frames(params, cfg.frames, cfg.seed)
+    rewards = evaluate_rewards(params, cfg.episodes, cfg.steps, cfg.seed) if cfg.rewards else {}
+    if cfg.images:
+        save_pictures(frames["examples"], Path(cfg.images))
+    argv_text = " ".join(sys.argv[1:] if argv is None else argv)
+    meta = {"weights": str(directory), "steps": manifest.get("steps"), "seed": cfg.seed,
+            "command": f"python -m copl_jax.grounding.evaluate {argv_text}".strip(), "wall_s": time.time() - t0}
+    Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(cfg.out).write_text(report(frames, rewards, meta, cfg.images))
+    figures = summary(frames, rewards)
+    if cfg.update_manifest:
+        write_manifest(directory, dict(manifest, evaluation=figures))
+    print(Path(cfg.out).read_text())
+    return figures
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,383 @@
+"""Pretraining of the grounding model on the world's own frames, all inside one jitted step.
+
+    python -m copl_jax.grounding.pretrain steps=1500 batch=64 out=runs/grounding        # resumes if out has one
+    python -m copl_jax.grounding.pretrain steps=1500 export=copl_jax/grounding/assets    # also ship the weights
+
+Losses (weights in ``PretrainConfig``):
+- ``clip``: CLIP's symmetric softmax loss between each scene's single-frame video embedding
+  (``encode_video`` of one frame, the same temporal path the patches take) and its caption. Scenes with the same
+  caption are all positives of each other, so a batch with two "a cow ." captions does not fight itself.
+- ``mil``: the multiple-instance loss on the MaskCLIP readout. For every image and every vocabulary word,
+  ``score = scale * max_patches cos(patch_emb, word_emb) + bias``, and a sigmoid loss against the image-level
+  labels from the segmentation (words covering a sliver are left out). Word embeddings are the mean of a few
+  random templates each step, so the 85-template ensemble used at test time is what training saw on average.
+  In probes (shared/REFERENCE.md) this is what makes the patch map localise; CLIP alone does not.
+- ``video``: every ``video_every`` steps, clips of 16 expert frames against every instruction caption (softmax over
+  the caption table, which holds each instruction short and long). The ViT is frozen for this term (a
+  stop-gradient on the frame embeddings): it would double the step's cost and the frame losses train it anyway.
+
+Optimiser: AdamW with linear warm-up and cosine decay, global-norm clipping; the logit scale is clipped to
+[0, ln 100] after each update as in CLIP. Checkpoints: orbax, written atomically every ``ckpt_every`` steps;
+a run restarts from the newest one in ``out`` (``resume=false`` starts afresh). The loss log (``losses.jsonl``)
+and its plot (``losses.png``) are kept beside them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import shlex
+import sys
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import chex
+import jax
+import jax.numpy as jnp
+import optax
+import orbax.checkpoint as ocp
+from flax import struct
+
+from copl_jax.grounding import data
+from copl_jax.grounding.clip import (GROUNDING_CONFIGS, LOGIT_SCALE_MAX, GroundingParams, clamped_logit_scale,
+                                     encode_frames, encode_text, encode_video, init_grounding)
+from copl_jax.grounding.prompts import NUM_TEMPLATES, template_tokens
+from copl_jax.grounding.vit import encode_image
+
+
+@dataclasses.dataclass(frozen=True)
+class PretrainConfig:
+    model: str = "40x64/p4"  # a GROUNDING_CONFIGS name
+    steps: int = 1500
+    batch: int = 64  # scenes per step
+    lr: float = 1e-3
+    warmup: int = 100
+    weight_decay: float = 0.05
+    grad_clip: float = 1.0
+    seed: int = data.PRETRAIN_SEED  # model init, data keys and terrain
+    clip_weight: float = 1.0
+    mil_weight: float = 1.0
+    readout_weight: float = 1.0  # the MIL loss on the softmax readout itself (see readout_mil_loss)
+    video_weight: float = 0.5
+    video_every: int = 4  # 0: no video term
+    clips_per_task: int = 1  # expert clips per task set of data.CLIP_TASK_SETS on a video step
+    templates_per_word: int = 4  # random templates averaged per word for the MIL word embedding
+    mil_scale_init: float = 10.0
+    mil_bias_init: float = -5.0
+    pool_size: int = 16  # terrain worlds per biome
+    world_size: int = 64  # columns along x and z (make's default)
+    biomes: str = "plains,forest,flower_forest,river"  # comma-separated, the scene worlds' biomes
+    out: str = "runs/grounding"
+    resume: bool = True
+    ckpt_every: int = 100
+    keep: int = 2  # checkpoints kept
+    log_every: int = 10
+    export: str = ""  # a directory to write grounding.npz + manifest.json into at the end ("" = none)
+    max_minutes: float = 0.0  # stop (checkpoint and export) after this much wall time; 0 = no limit
+
+    def __post_init__(self):
+        if self.model not in GROUNDING_CONFIGS:
+            raise ValueError(f"unknown model {self.model!r}; accepted: {', '.join(GROUNDING_CONFIGS)}")
+
+
+@struct.dataclass
+class MilHead:
+    """The multiple-instance loss's own calibration (not part of the model: the map uses the softmax readout)."""
+
+    scale: chex.Array  # float32[]
+    bias: chex.Array  # float32[]
+
+
+@struct.dataclass
+class TrainState:
+    step: chex.Array  # int32[]
+    params: GroundingParams
+    mil: MilHead
+    opt_state: Any
+    key: chex.Array  # the data key; split every step, so a resumed run draws the same batches
+
+
+def make_optimizer(cfg: PretrainConfig) -> optax.GradientTransformation:
+    schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.lr, max(cfg.warmup, 1), max(cfg.steps, cfg.warmup + 1),
+                                                  end_value=0.05 * cfg.lr)
+    return optax.chain(optax.clip_by_global_norm(cfg.grad_clip),
+                       optax.adamw(schedule, weight_decay=cfg.weight_decay))
+
+
+def init_state(cfg: PretrainConfig, model_config=None) -> TrainState:
+    model_config = model_config or GROUNDING_CONFIGS[cfg.model]
+    k_model, k_data = jax.random.split(jax.random.PRNGKey(cfg.seed))
+    params = init_grounding(k_model, model_config)
+    mil = MilHead(jnp.float32(cfg.mil_scale_init), jnp.float32(cfg.mil_bias_init))
+    return TrainState(jnp.int32(0), params, mil, make_optimizer(cfg).init((params, mil)), k_data)
+
+
+# ---------------------------------------------------------------------------------------------------------- losses
+def _unit(x):
+    return x / jnp.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def clip_loss(a: chex.Array, b: chex.Array, logit_scale: chex.Array, same: chex.Array) -> chex.Array:
+    """Symmetric softmax loss; a, b float[B, D]; same bool[B, B] marks pairs that are positives of each other
+    (the diagonal, and rows with identical captions)."""
+    logits = jnp.exp(logit_scale) * _unit(a) @ _unit(b).T
+    target = same / same.sum(-1, keepdims=True)
+    return 0.5 * (optax.softmax_cross_entropy(logits, target).mean()
+                  + optax.softmax_cross_entropy(logits.T, target.T).mean())
+
+
+def mil_scores(patch_emb: chex.Array, word_emb: chex.Array, head: MilHead) -> chex.Array:
+    """patch_emb float[B, Hp, Wp, D], word_emb float[W, D] -> float[B, W]: scaled max over patches of cos."""
+    cos = jnp.einsum("bhwd,kd->bhwk", _unit(patch_emb), _unit(word_emb))
+    return head.scale * cos.max(axis=(1, 2)) + head.bias
+
+
+def mil_loss(scores: chex.Array, labels: chex.Array, known: chex.Array) -> chex.Array:
+    """Per-word sigmoid loss against the image-level labels, averaged over the known (image, word) pairs."""
+    loss = optax.sigmoid_binary_cross_entropy(scores, labels.astype(jnp.float32))
+    return jnp.sum(loss * known) / jnp.maximum(known.sum(), 1)
+
+
+def word_embeddings(params: GroundingParams, key: chex.PRNGKey, word_tokens: chex.Array, k: int) -> chex.Array:
+    """word_tokens int32[W, 85, L] -> float[W, D]: each word's mean unit embedding over ``k`` random templates."""
+    w = word_tokens.shape[0]
+    pick = jax.random.randint(key, (w, k), 0, NUM_TEMPLATES)
+    tokens = jnp.take_along_axis(word_tokens, pick[:, :, None], axis=1)  # [W, k, L]
+    return _unit(_unit(encode_text(params, tokens)).mean(axis=1))
+
+
+def readout_mil_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.Array, labels: chex.Array,
+                     known: chex.Array) -> chex.Array:
+    """The multiple-instance loss on the confidence map's own quantity.
+
+    Per patch, the softmax over all vocabulary words of ``exp(logit_scale) * cos`` (what ``confidence_maps``
+    computes); per image and word, its max over patches is the probability that the word wins somewhere; a binary
+    cross-entropy against the image-level labels. Why: the sigmoid MIL term alone never penalises words present in
+    almost every image (sky, grass, tall grass), so they come to win the softmax on animal patches too; here a
+    present animal must win at least one patch against them, and an absent word must win none.
+    patch_emb float[B, Hp, Wp, D], word_emb float[W, D], labels/known bool[B, W] -> float[]."""
+    logits = jnp.exp(logit_scale) * jnp.einsum("bhwd,kd->bhwk", _unit(patch_emb), _unit(word_emb))
+    log_p = jax.nn.log_softmax(logits, axis=-1).max(axis=(1, 2))  # [B, W], log of the max probability
+    log_not_p = jnp.log1p(-jnp.exp(jnp.minimum(log_p, -1e-6)))
+    loss = -jnp.where(labels, log_p, log_not_p)
+    return jnp.sum(loss * known) / jnp.maximum(known.sum(), 1)
+
+
+@struct.dataclass
+class StepData:
+    """What a training step needs besides the state, built once (all arrays; jit-constant)."""
+
+    worlds: data.SceneWorlds
+    word_tokens: chex.Array  # int32[NUM_WORDS, 85, L]
+    caption_tokens: chex.Array  # int32[C, L]: clip captions
+    clip_sources: tuple
+
+
+def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes, word_emb: chex.Array
+                 ) -> dict[str, chex.Array]:
+    image_emb, patch_emb = encode_frames(params, scenes.rgb)
+    frame_video = encode_video(params, image_emb[:, None])
+    text = encode_text(params, scenes.tokens)
+    same = jnp.all(scenes.tokens[:, None] == scenes.tokens[None], axis=-1)
+    scores = mil_scores(patch_emb, word_emb, mil_head)
+    return {"clip": clip_loss(frame_video, text, clamped_logit_scale(params), same),
+            "mil": mil_loss(scores, scenes.labels, scenes.known),
+            "readout": readout_mil_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
+                                        scenes.known)}
+
+
+def video_loss(params: GroundingParams, rgb: chex.Array, caption: chex.Array, caption_tokens: chex.Array
+               ) -> chex.Array:
+    """rgb uint8[E, T, H, W, 3], caption int32[E] (rows of caption_tokens) -> softmax loss over all captions."""
+    frame_emb = jax.lax.stop_gradient(encode_image(params.image, rgb)[0])  # the ViT learns from the frame terms
+    video = encode_video(params, frame_emb)
+    text = encode_text(params, caption_tokens)
+    logits = jnp.exp(clamped_logit_scale(params)) * _unit(video) @ _unit(text).T
+    return optax.softmax_cross_entropy_with_integer_labels(logits, caption).mean()
+
+
+def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: StepData, with_video: bool
+               ) -> tuple[TrainState, dict[str, chex.Array]]:
+    """One update; draws its own data from ``state.key``. ``with_video`` (static) adds the expert-clip term."""
+    key, k_scene, k_words, k_clips = jax.random.split(state.key, 4)
+    patch = state.params.image.config.patch
+    scenes = data.sample_scenes(k_scene, static.worlds, cfg.batch, patch)
+    if with_video:
+        clips, caption = data.sample_clips(k_clips, envs, static.clip_sources, cfg.clips_per_task,
+                                           state.params.image.config.image_hw)
+
+    def loss_fn(trainable):
+        params, head = trainable
+        word_emb = word_embeddings(params, k_words, static.word_tokens, cfg.templates_per_word)
+        terms = frame_losses(params, head, scenes, word_emb)
+        total = cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"] + cfg.readout_weight * terms["readout"]
+        if with_video:
+            terms["video"] = video_loss(params, clips, caption, static.caption_tokens)
+            total = total + cfg.video_weight * terms["video"]
+        return total, terms
+
+    (total, terms), grads = jax.value_and_grad(loss_fn, has_aux=True)((state.params, state.mil))
+    updates, opt_state = make_optimizer(cfg).update(grads, state.opt_state, (state.params, state.mil))
+    params, mil = optax.apply_updates((state.params, state.mil), updates)
+    params = params.replace(logit_scale=jnp.clip(params.logit_scale, 0.0, LOGIT_SCALE_MAX))
+    terms = dict(terms, total=total, logit_scale=params.logit_scale, mil_scale=mil.scale)
+    return TrainState(state.step + 1, params, mil, opt_state, key), terms
+
+
+def make_step_data(cfg: PretrainConfig, image_hw: tuple[int, int]) -> tuple[tuple, StepData]:
+    worlds = data.make_scene_worlds(cfg.seed, cfg.pool_size, world_size=cfg.world_size,
+                                    biomes=tuple(cfg.biomes.split(",")), image_hw=image_hw)
+    envs, sources = data.make_clip_sources(cfg.seed) if cfg.video_every else ((), ())
+    static = StepData(worlds, jnp.asarray(template_tokens(data.VOCAB_WORDS)), jnp.asarray(data.caption_table()),
+                      sources)
+    return envs, static
+
+
+# ---------------------------------------------------------------------------------------------------------- run
+def checkpoint_manager(cfg: PretrainConfig) -> ocp.CheckpointManager:
+    # orbax writes each step into a temporary directory and renames it when complete: atomic on a POSIX disk
+    options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep, create=True)
+    return ocp.CheckpointManager(Path(cfg.out).absolute() / "checkpoints", options=options)
+
+
+def restore_latest(manager: ocp.CheckpointManager, template: TrainState) -> TrainState | None:
+    step = manager.latest_step()
+    if step is None:
+        return None
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
+    return manager.restore(step, args=ocp.args.StandardRestore(abstract))
+
+
+def plot_losses(log_path: Path, png_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    if not rows:
+        return
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for name in ("total", "clip", "mil", "readout", "video"):
+        pts = [(r["step"], r[name]) for r in rows if name in r]
+        if pts:
+            x, y = zip(*pts)
+            ax.plot(x, y, label=name, marker="." if name == "video" else None, lw=1)
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=100)
+    plt.close(fig)
+
+
+def parse_key_values(cls, argv: list[str]):
+    """``key=value`` arguments -> ``cls(...)`` (a dataclass), each value converted to its field's default type."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for arg in argv:
+        if "=" not in arg:
+            raise SystemExit(f"arguments are key=value; got {arg!r}; keys: {', '.join(fields)}")
+        k, v = arg.split("=", 1)
+        if k not in fields:
+            raise SystemExit(f"unknown key {k!r}; keys: {', '.join(fields)}")
+        default = fields[k].default
+        if isinstance(default, bool):
+            kwargs[k] = v.lower() in ("1", "true", "yes")
+        else:
+            kwargs[k] = type(default)(v)
+    return cls(**kwargs)
+
+
+def parse_args(argv: list[str]) -> PretrainConfig:
+    return parse_key_values(PretrainConfig, argv)
+
+
+@functools.lru_cache(maxsize=4)
+def _jitted_steps(cfg: PretrainConfig, envs: tuple) -> dict[bool, Any]:
+    # cached so that a resumed run in the same process (the tests) reuses the compiled steps
+    return {flag: jax.jit(partial(train_step, cfg, envs, with_video=flag)) for flag in (False, True)}
+
+
+def run(cfg: PretrainConfig, model_config=None, progress: bool = True) -> TrainState:
+    """Train (resuming from ``cfg.out`` if it holds checkpoints); returns the final state."""
+    from tqdm import tqdm
+
+    t_setup = time.time()
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
+    state = init_state(cfg, model_config)
+    manager = checkpoint_manager(cfg)
+    restored = restore_latest(manager, state) if cfg.resume else None
+    log_path = out / "losses.jsonl"
+    if restored is not None:
+        state = restored
+    elif log_path.exists():
+        log_path.unlink()  # a fresh run starts a fresh log
+    envs, static = make_step_data(cfg, state.params.image.config.image_hw)
+    steps = _jitted_steps(cfg, envs)
+
+    start_step = int(state.step)
+    t0 = time.time()
+    bar = tqdm(total=cfg.steps, initial=start_step, disable=not progress, dynamic_ncols=True)
+    pending: list[tuple[int, dict]] = []
+    with open(log_path, "a") as log:
+        while int(state.step) < cfg.steps:
+            step = int(state.step)
+            with_video = cfg.video_every > 0 and step % cfg.video_every == 0
+            state, terms = steps[with_video](state, static)
+            pending.append((step, terms))
+            done = int(state.step)
+            if done % cfg.log_every == 0 or done == cfg.steps or with_video:
+                for s, t in pending:  # fetching from the device only here keeps the steps pipelined
+                    row = {"step": s, **{k: float(v) for k, v in t.items()}, "time": time.time() - t0}
+                    log.write(json.dumps(row) + "\n")
+                log.flush()
+                last = {k: float(v) for k, v in pending[-1][1].items()}
+                bar.set_postfix(clip=f"{last['clip']:.3f}", mil=f"{last['mil']:.3f}")
+                pending = []
+            bar.update(1)
+            out_of_time = cfg.max_minutes > 0 and time.time() - t0 > 60 * cfg.max_minutes
+            if done % cfg.ckpt_every == 0 or done == cfg.steps or out_of_time:
+                manager.save(done, args=ocp.args.StandardSave(state))
+                manager.wait_until_finished()
+                plot_losses(log_path, out / "losses.png")
+            if out_of_time:
+                break
+    bar.close()
+    manager.wait_until_finished()
+    wall = time.time() - t0
+    # wall_s_this_run: the training loop (compiles included); wall_s_with_setup adds terrain pools and env builds
+    timing = {"steps_this_run": int(state.step) - start_step, "wall_s_this_run": round(wall, 1),
+              "wall_s_with_setup": round(time.time() - t_setup, 1)}
+    (out / "timing.json").write_text(json.dumps(timing) + "\n")
+    if cfg.export:
+        from copl_jax.grounding.pretrained import save_pretrained
+
+        save_pretrained(state.params, cfg.export, {
+            "command": "python -m copl_jax.grounding.pretrain " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+            "pretrain_config": dataclasses.asdict(cfg),
+            "seed": cfg.seed,
+            "steps": int(state.step),
+            **{f"{k}": v for k, v in timing.items()},
+        })
+    return state
+
+
+def main(argv: list[str] | None = None) -> None:
+    cfg = parse_args(sys.argv[1:] if argv is None else argv)
+    run(cfg)
+
+
+if __name__ == "__main__":
+    main()
+
+
+assert math.isfinite(LOGIT_SCALE_MAX)

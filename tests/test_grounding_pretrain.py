@@ -1,0 +1,198 @@
+"""Pretraining, the shipped weights and the evaluation metrics, on tiny configs (the whole file runs in well under
+a minute on the project's 2-core CPU)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+from copl_jax.grounding import clip, data, evaluate, pretrain, pretrained
+from copl_jax.grounding.temporal import TemporalConfig
+from copl_jax.grounding.text import TextConfig
+from copl_jax.grounding.tokenizer import EOS_ID, WORD_ID, split_words
+from copl_jax.grounding.vit import ViTConfig
+
+D = 8
+TINY = clip.GroundingConfig(
+    image=ViTConfig(image_hw=(8, 12), patch=4, width=16, depth=2, heads=2, embed_dim=D),
+    temporal=TemporalConfig(embed_dim=D, depth=1, heads=2, max_frames=4),
+    text=TextConfig(width=16, depth=1, heads=2, embed_dim=D),
+)
+
+
+def tiny_cfg(out, **kw) -> pretrain.PretrainConfig:
+    base = dict(steps=6, batch=8, lr=3e-3, warmup=1, video_every=0, pool_size=2, world_size=40, biomes="plains",
+                out=str(out), ckpt_every=3, log_every=1, templates_per_word=2)
+    return pretrain.PretrainConfig(**{**base, **kw})
+
+
+@pytest.fixture(scope="module")
+def tiny_worlds():
+    return data.make_scene_worlds(seed=5, pool_size=2, world_size=40, biomes=("plains", "river"), image_hw=(40, 64))
+
+
+# ------------------------------------------------------------------------------------------------ captions
+def _caption_words(tokens: np.ndarray) -> set[str]:
+    """Vocabulary words named by a caption (longest match first, so "mushroom cow" is not also "cow")."""
+    seqs = {tuple(WORD_ID[w] for w in split_words(word)): word for word in data.VOCAB_WORDS}
+    ids = list(tokens[: list(tokens).index(EOS_ID)])
+    found, i = set(), 0
+    while i < len(ids):
+        for n in (2, 1):
+            if tuple(ids[i:i + n]) in seqs:
+                found.add(seqs[tuple(ids[i:i + n])])
+                i += n
+                break
+        else:
+            i += 1
+    return found
+
+
+def test_captions_and_labels_agree_with_seg(tiny_worlds):
+    scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 32))(jax.random.PRNGKey(3))
+    seg = np.asarray(scenes.seg)
+    counts = np.stack([np.bincount(data.CLASS_TO_WORD[s.ravel()], minlength=data.NUM_WORDS) for s in seg])
+    np.testing.assert_array_equal(np.asarray(scenes.labels), counts >= 8)  # half a 4-px patch
+    np.testing.assert_array_equal(np.asarray(scenes.known), (counts >= 8) | (counts == 0))
+    animals = 0
+    for tokens, labels in zip(np.asarray(scenes.tokens), np.asarray(scenes.labels)):
+        named = _caption_words(tokens)
+        present = {w for w, on in zip(data.VOCAB_WORDS, labels) if on}
+        assert named and named <= present, (named, present)
+        assert len(named) <= data.MAX_CAPTION_WORDS
+        animals += bool(named & set(evaluate.ANIMALS))
+    assert animals > 0  # the scenes put animals in view
+
+
+def test_caption_lists_words_in_priority_order():
+    present = np.zeros(data.NUM_WORDS, bool)
+    for w in ("sky", "grass", "cow", "mushroom cow", "water"):
+        present[data.VOCAB_WORDS.index(w)] = True
+    for seed in range(8):
+        tokens = np.asarray(data.caption_tokens(jax.random.PRNGKey(seed), present))
+        named = _caption_words(tokens)
+        # foreground things come before sky and grass
+        assert named and named <= {"cow", "mushroom cow", "water", "sky", "grass"}
+        assert not named & {"sky", "grass"} or {"cow", "mushroom cow", "water"} <= named
+
+
+# ------------------------------------------------------------------------------------------------ training
+def test_training_reduces_loss_and_resume_is_exact(tmp_path):
+    out = tmp_path / "run"
+    state = pretrain.run(tiny_cfg(out), TINY, progress=False)
+    rows = [json.loads(line) for line in (out / "losses.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == list(range(6))
+    assert rows[-1]["mil"] < rows[0]["mil"]
+    assert rows[-1]["total"] < rows[0]["total"]
+    assert (out / "losses.png").exists()
+
+    # drop the last checkpoint: a resumed run restores step 3 and must redo steps 3-5 bit for bit
+    ckpts = out / "checkpoints"
+    assert sorted(int(p.name) for p in ckpts.iterdir() if p.name.isdigit()) == [3, 6]
+    shutil.rmtree(ckpts / "6")
+    resumed = pretrain.run(tiny_cfg(out), TINY, progress=False)
+    assert int(resumed.step) == 6
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(resumed)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_clip_loss_treats_equal_captions_as_positives():
+    e = np.eye(3, dtype=np.float32)
+    a = np.stack([e[0], e[0], e[2]])  # two identical images ...
+    b = np.stack([e[0], e[0], e[2]])  # ... with the same caption
+    same = np.array([[1, 1, 0], [1, 1, 0], [0, 0, 1]], bool)
+    # at a large scale the softmax puts 1/2 on each duplicate: with `same` as targets that is the loss's floor,
+    # the targets' entropy: (ln 2 + ln 2 + 0) / 3 each way
+    loss = float(pretrain.clip_loss(a, b, np.log(1e4), same))
+    assert loss == pytest.approx(2 * np.log(2) / 3, abs=1e-4)
+    # rows that differ only by a wrong caption pairing pay more
+    assert float(pretrain.clip_loss(a, b[[2, 1, 0]], np.log(1e4), same)) > 10
+
+
+# ------------------------------------------------------------------------------------------------ shipped weights
+def test_shipped_weights_match_manifest():
+    manifest = pretrained.read_manifest()
+    assert pretrained.sha256(pretrained.ASSETS / manifest["weights"]) == manifest["sha256"]
+    params = pretrained.load_pretrained()
+    assert params.config == pretrained.config_from_dict(manifest["config"])
+    for key in ("command", "seed", "steps", "wall_s_this_run"):
+        assert key in manifest
+
+
+def test_tampered_weights_or_manifest_fail(tmp_path):
+    params = clip.init_grounding(jax.random.PRNGKey(0), TINY)
+    pretrained.save_pretrained(params, tmp_path, {"steps": 0})
+    loaded = pretrained.load_pretrained(tmp_path)
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(loaded)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+    manifest = pretrained.read_manifest(tmp_path)
+    pretrained.write_manifest(tmp_path, dict(manifest, sha256="0" * 64))
+    with pytest.raises(pretrained.ChecksumError):
+        pretrained.load_pretrained(tmp_path)
+
+    pretrained.write_manifest(tmp_path, manifest)
+    with open(tmp_path / pretrained.WEIGHTS_FILE, "ab") as f:
+        f.write(b"x")
+    with pytest.raises(pretrained.ChecksumError):
+        pretrained.load_pretrained(tmp_path)
+
+
+# ------------------------------------------------------------------------------------------------ metrics
+def test_grounding_metrics_on_hand_made_maps():
+    frac = np.zeros((3, 2, 3), np.float32)
+    den = np.zeros((3, 2, 3), np.float32)
+    # frame 0: the object covers patches (0,0) fully and (0,1) by 0.25; one marked patch on it, one off it
+    frac[0, 0, 0], frac[0, 0, 1] = 1.0, 0.25
+    den[0, 0, 1], den[0, 1, 2] = 1, 1
+    # frame 1: covers 0.5 + 0.25 of a patch, less than one patch: not counted; nothing marked
+    frac[1, 1, 1], frac[1, 1, 2] = 0.5, 0.25
+    # frame 2: covers two full patches, both marked: found, IoU 1
+    frac[2, 0, 0] = frac[2, 0, 1] = 1.0
+    den[2, 0, 0] = den[2, 0, 1] = 1
+    c = evaluate.grounding_counts(den, frac)
+    np.testing.assert_array_equal(c["counted"], [True, False, True])
+    np.testing.assert_array_equal(c["found"], [True, False, True])
+    np.testing.assert_array_equal(c["marked"], [2, 0, 2])
+    np.testing.assert_array_equal(c["false"], [1, 0, 0])
+    # frame 0: ground truth {(0,0)} (>= half covered), marked {(0,1), (1,2)}: IoU 0/3
+    np.testing.assert_allclose(c["iou"][[0, 2]], [0.0, 1.0])
+    s = evaluate.summarise_counts(c)
+    assert s["objects"] == 2
+    assert s["detection"] == pytest.approx(1.0)
+    assert s["false_positive"] == pytest.approx(1 / 4)
+    assert s["iou"] == pytest.approx(0.5)
+
+
+def test_windows_pad_at_episode_start():
+    emb = np.arange(1, 7, dtype=np.float32).reshape(1, 6, 1)
+    first = np.array([[True, False, False, True, False, False]])
+    w = evaluate._windows(emb, first, np.array([0.0]), length=3)
+    np.testing.assert_array_equal(w[0, :, :, 0], [[0, 0, 1], [0, 1, 2], [1, 2, 3], [0, 0, 4], [0, 4, 5], [4, 5, 6]])
+
+
+def test_negative_prompts_never_name_the_target():
+    for animal in evaluate.HUNT_ANIMALS:
+        negatives = evaluate.negative_prompts(animal)
+        assert len(negatives) == 31 and len(set(negatives)) == 31
+        assert all(evaluate._leads_to(p) != animal for p in negatives)
+
+
+def test_readout_loss_wants_each_present_word_to_win_a_patch():
+    words = np.eye(3, dtype=np.float32)  # sky, grass, cow
+    labels = np.array([[True, True, True]])
+    known = np.ones_like(labels)
+    # a 1 x 3 grid: sky, grass, and a third patch that is either the cow or more sky
+    with_cow = np.array([[[words[0], words[1], words[2]]]])
+    without = np.array([[[words[0], words[1], words[0]]]])
+    scale = np.log(100.0)
+    good = float(pretrain.readout_mil_loss(with_cow, words, scale, labels, known))
+    bad = float(pretrain.readout_mil_loss(without, words, scale, labels, known))
+    assert good < 1e-3 < bad
+    # and an absent word that wins a patch is penalised
+    absent = np.array([[True, True, False]])
+    assert float(pretrain.readout_mil_loss(with_cow, words, scale, absent, known)) > 1.0
