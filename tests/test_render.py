@@ -165,13 +165,15 @@ def test_every_class_is_reachable():
 
 
 def test_plants_are_cut_out_pictures_not_cubes():
-    blocks = flat_world(SHAPE, GROUND)
-    blocks[16, GROUND, 18] = BLOCK["red_flower"]
-    _, seg = frame(make_state(blocks, (16.5, GROUND, 16.5), pitch=30.0))
-    flower = seg == CLASS["red_flower"]
-    rows, cols = np.nonzero(flower)
-    box = seg[rows.min() : rows.max() + 1, cols.min() : cols.max() + 1]
-    assert flower.sum() >= 4 and (box != CLASS["red_flower"]).any()  # grass shows between petals and stem
+    """A flower covers a fraction of what a block in its cell covers (its picture has holes around stem and petals)."""
+    def pixels(block):
+        blocks = flat_world(SHAPE, GROUND)
+        blocks[16, GROUND, 18] = BLOCK[block]
+        _, seg = frame(make_state(blocks, (16.5, GROUND, 16.5), pitch=20.0))
+        return (seg == CLASS[block]).sum()
+
+    flower, cube = pixels("red_flower"), pixels("dirt")
+    assert 0 < flower < 0.5 * cube
 
 
 def test_water_is_a_surface_from_above_and_transparent_from_inside():

@@ -812,7 +812,7 @@ class _Objects(NamedTuple):
 class _Tiles(NamedTuple):
     """The screen cut into rows x cols tiles of th x tw pixels, each with its nearest candidate objects."""
 
-    shape: tuple[int, int, int, int]  # (rows, th, cols, tw): a pixel array reshaped to it puts a tile per (i, j)
+    shape: tuple[int, int, int, int]  # (rows, th, cols, tw): rows x cols tiles of th x tw pixels
     index: chex.Array  # int32[rows, cols, M], object slots, nearest first
     valid: chex.Array  # bool[rows, cols, M]
 
@@ -839,10 +839,8 @@ def _to_local(vx, vy, vz, cos, sin):
 
 
 def _tile_size(n: int) -> int:
-    for t in (8, 4, 2, 1):
-        if n % t == 0 and n // t >= 2:
-            return t
-    return n
+    """Tile side in pixels: the largest divisor of n up to 8 (small enough that few objects share a tile)."""
+    return max(t for t in range(1, min(8, n) + 1) if n % t == 0)
 
 
 def _tiles(objs: _Objects, cam: Camera, view: float) -> _Tiles:
@@ -879,8 +877,20 @@ def _tiles(objs: _Objects, cam: Camera, view: float) -> _Tiles:
 
 
 def _tile(x):
-    """Per-tile value [rows, cols] -> broadcastable over the tile's pixels [rows, th, cols, tw]."""
-    return x[:, None, :, None]
+    """A per-tile value [rows, cols], broadcast over the pixels of tile layout [th, tw, rows, cols]. The tile grid is
+    the minor axes so that vector lanes run across tiles (a tile is only 8 pixels wide)."""
+    return x
+
+
+def _to_tiles(x: chex.Array, tiles: _Tiles) -> chex.Array:
+    """[H, W] -> tile layout [th, tw, rows, cols]: element [a, b, i, j] is pixel (i * th + a, j * tw + b)."""
+    rows, th, cols, tw = tiles.shape
+    return x.reshape(rows, th, cols, tw).transpose(1, 3, 0, 2)
+
+
+def _from_tiles(x: chex.Array, tiles: _Tiles) -> chex.Array:
+    rows, th, cols, tw = tiles.shape
+    return x.transpose(2, 0, 3, 1).reshape(rows * th, cols * tw)
 
 
 def _slot_frames(objs: _Objects, cam: Camera, tiles: _Tiles):
@@ -900,7 +910,7 @@ def _trace_objects(objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> c
     frames = _slot_frames(objs, cam, tiles)
 
     def trace():
-        dx, dy, dz = _rays(cam, tiles.shape)
+        dx, dy, dz = (_to_tiles(c, tiles) for c in _rays(cam))
         best_t = jnp.full(dx.shape, jnp.inf)
         best = jnp.zeros(dx.shape, jnp.uint32)  # slot | box | axis, already shifted
         for m, (cos, sin, o) in enumerate(frames):
@@ -925,7 +935,7 @@ def _trace_objects(objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> c
                 info = jnp.uint32((m << _OBJ_SLOT) | (j << _OBJ_BOX)) | (axis.astype(jnp.uint32) << _OBJ_AXIS)
                 best_t = jnp.where(hit, t_near, best_t)
                 best = jnp.where(hit, info, best)
-        return (_pack_t(best_t, view) | best).reshape(cam.height, cam.width)
+        return _from_tiles(_pack_t(best_t, view) | best, tiles)
 
     return _materialize(trace, cam.eye[0])
 
@@ -946,10 +956,10 @@ def _colour_objects(record, objs: _Objects, cam: Camera, tiles: _Tiles, view: fl
     Works in tile layout: a pixel's object and box are picked with selects among its tile's few candidates, which
     XLA:CPU does far faster than gathering the same values from tables."""
     frames = _slot_frames(objs, cam, tiles)
-    rec = record.reshape(tiles.shape)
+    rec = _to_tiles(record, tiles)
     slot, box, axis = _field(rec, _OBJ_SLOT, 3), _field(rec, _OBJ_BOX, 4), _field(rec, _OBJ_AXIS, 2)
     t = jnp.minimum(_unpack_t(rec, view), view)
-    dx, dy, dz = _rays(cam, tiles.shape)
+    dx, dy, dz = (_to_tiles(c, tiles) for c in _rays(cam))
     look = jnp.zeros(rec.shape, jnp.uint32)
     second = jnp.zeros(rec.shape, jnp.uint32)
     lo_a, lo_y = jnp.zeros(rec.shape), jnp.zeros(rec.shape)
@@ -1001,7 +1011,7 @@ def _colour_objects(record, objs: _Objects, cam: Camera, tiles: _Tiles, view: fl
     packed = seg.astype(jnp.uint32) << 24
     for ch, c in enumerate(_unpack_rgb(colour)):
         packed = packed | (jnp.clip(jnp.round(c * grain * shade * 255.0), 0, 255).astype(jnp.uint32) << (8 * ch))
-    return packed.reshape(cam.height, cam.width)
+    return _from_tiles(packed, tiles)
 
 
 # ----------------------------------------------------------------------------------------------------------------
