@@ -32,7 +32,8 @@ from copl_jax.world.classes import CLASS  # noqa: E402
 from copl_jax.world.render import render  # noqa: E402
 from copl_jax.world.state import EnvParams  # noqa: E402
 
-DEFAULT_HW = (EnvParams.__dataclass_fields__["image_height"].default, EnvParams.__dataclass_fields__["image_width"].default)
+DEFAULT_HW = (EnvParams.__dataclass_fields__["image_height"].default,
+              EnvParams.__dataclass_fields__["image_width"].default)
 
 
 def resolutions() -> dict[str, tuple[int, int]]:
@@ -132,7 +133,8 @@ def chicken_heights(resolutions_: dict, distances=(7.0, 10.0)) -> dict:
         params = make_params(h, w)
         f = jax.jit(render)
         for d in distances:
-            state = make_state(flat_world((48, 16, 48), 4), (24.5, 4.0, 10.5), mobs=[("chicken", (24.5, 4.0, 10.5 + d), 90.0)])
+            chicken = [("chicken", (24.5, 4.0, 10.5 + d), 90.0)]
+            state = make_state(flat_world((48, 16, 48), 4), (24.5, 4.0, 10.5), mobs=chicken)
             seg = np.asarray(f(state, params)[1])
             rows = np.nonzero((seg == CLASS["chicken"]).any(axis=1))[0]
             focal = (h / 2) / np.tan(np.radians(params.vertical_fov / 2))

@@ -93,7 +93,9 @@ def make_state(
     )
 
 
-def make_params(height: int = 20, width: int = 32, fov: float = 70.0, view: float = 24.0, num_mobs: int = 4) -> EnvParams:
+def make_params(
+    height: int = 20, width: int = 32, fov: float = 70.0, view: float = 24.0, num_mobs: int = 4
+) -> EnvParams:
     """EnvParams with placeholder terrain and a one-row task table (only the image fields matter to the renderer)."""
     # Only the shapes' ranks matter; any field the task table grows later gets an int32[1] zero.
     known = {

@@ -191,10 +191,12 @@ def test_water_is_a_surface_from_above_and_transparent_from_inside():
 
 # ---------------------------------------------------------------------------------------------- batching
 def test_vmap_over_states_matches_single_renders():
-    states = [make_state(flat_world(SHAPE, GROUND), (16.5, GROUND, 16.5), yaw=yaw, pitch=pitch,
-                         mobs=[("horse", (16.5 - 3 * np.sin(np.radians(yaw)), GROUND, 16.5 + 4 * np.cos(np.radians(yaw))),
-                                yaw)])
-              for yaw, pitch in ((0.0, 0.0), (90.0, 10.0), (200.0, -15.0))]
+    def state(yaw, pitch):
+        ahead = (16.5 - 3 * np.sin(np.radians(yaw)), GROUND, 16.5 + 4 * np.cos(np.radians(yaw)))
+        return make_state(flat_world(SHAPE, GROUND), (16.5, GROUND, 16.5), yaw=yaw, pitch=pitch,
+                          mobs=[("horse", ahead, yaw)])
+
+    states = [state(yaw, pitch) for yaw, pitch in ((0.0, 0.0), (90.0, 10.0), (200.0, -15.0))]
     batch = jax.tree.map(lambda *xs: jnp.stack(xs), *states)
     rgb, seg = jax.jit(jax.vmap(R.render, in_axes=(0, None)))(batch, PARAMS)
     chex.assert_shape(rgb, (3, H, W, 3))
@@ -252,10 +254,10 @@ def _scene_from_terrain(biome: str, seed: int, yaw: float, pitch: float):
 def _reference(state, params=PARAMS):
     fields = lambda tree, names: {n: np.asarray(getattr(tree, n)) for n in names}  # noqa: E731
     eye = np.asarray(state.agent.pos) + np.array([0.0, R.EYE_HEIGHT, 0.0])
-    return reference_render(np.asarray(state.blocks), fields(state.mobs, ("kind", "pos", "heading", "alive", "sheared")),
-                            fields(state.drops, ("pos", "alive")), eye, float(state.agent.yaw),
-                            float(state.agent.pitch), params.image_height, params.image_width, params.vertical_fov,
-                            params.view_distance)
+    mobs = fields(state.mobs, ("kind", "pos", "heading", "alive", "sheared"))
+    return reference_render(np.asarray(state.blocks), mobs, fields(state.drops, ("pos", "alive")), eye,
+                            float(state.agent.yaw), float(state.agent.pitch), params.image_height, params.image_width,
+                            params.vertical_fov, params.view_distance)
 
 
 @pytest.mark.parametrize("biome, seed, yaw, pitch", [("flower_forest", 1, 30.0, 12.0), ("river", 2, 250.0, 20.0),

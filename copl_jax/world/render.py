@@ -167,32 +167,38 @@ assert len(PLANT_NAMES) <= 7, "plant kinds are 3 bits of a column word"
 _GRASS_KIND, _MUSHROOM_KIND = PLANT_KIND[BLOCK["tall_grass"]], PLANT_KIND[BLOCK["red_mushroom"]]
 
 
-def _grass_blades() -> tuple[int, int]:
-    """Blade height (4 bits) per texel column of the tall-grass tuft, columns 0-7 and 8-15 in two words."""
+def _grass_blades() -> list[int]:
+    """Blade height per texel column of the tall-grass tuft (0: no blade)."""
     rng = _rng("tall_grass_sprite")
-    heights = [int(rng.integers(5, 14)) if 0 < c < SPRITE - 1 and rng.uniform() < 0.75 else 0 for c in range(SPRITE)]
-    return tuple(sum(h << (4 * i) for i, h in enumerate(heights[k : k + 8])) for k in (0, 8))
+    return [int(rng.integers(5, 14)) if 0 < c < SPRITE - 1 and rng.uniform() < 0.75 else 0 for c in range(SPRITE)]
 
 
-_GRASS_LO, _GRASS_HI = _grass_blades()
+def _nibbles(values) -> tuple[int, int]:
+    """16 values of 4 bits packed in two words (entries 0-7 and 8-15)."""
+    return tuple(sum(int(v) << (4 * i) for i, v in enumerate(values[k : k + 8])) for k in (0, 8))
+
+
+# Flowers and the mushroom are symmetric with one centred run of texels per row: store each row's half-width
+# in half texels (texel c is drawn when |2c - 15| <= w; 0 = empty row). Tall grass is a blade height per column.
+_FLOWER_ROWS = _nibbles([0, 1, 3, 5, 7, 7, 5, 3, 1, 1, 7, 5, 1, 1, 1, 1])  # petals, stem, a pair of leaves
+_MUSHROOM_ROWS = _nibbles([0, 0, 0, 0, 0, 5, 7, 9, 9, 9, 3, 3, 3, 3, 3, 3])  # cap and stem
+_GRASS_LO, _GRASS_HI = _nibbles(_grass_blades())
 
 
 def sprite_mask(kind, r, c, xp=np):
-    """Whether texel (row r, column c) of plant ``kind`` is drawn; integer arrays of NumPy (xp=np) or JAX (xp=jnp).
-    Shapes are symmetric about the centre line (|2c - 15| is the distance from it in half texels) to stay cheap:
-    the tracer evaluates this once per column visit."""
-    ac = xp.abs(2 * c - 15)
-    stem = (ac <= 1) & (r >= 7)
-    leaves = ((r == 10) & (ac <= 7)) | ((r == 11) & (ac <= 5))
-    head = (xp.abs(2 * r - 9) + ac) <= 8
-    flower = stem | leaves | head
-    word = xp.where(c < 8, xp.asarray(_GRASS_LO, xp.uint32), xp.asarray(_GRASS_HI, xp.uint32))
-    blade = ((word >> (4 * (c & 7)).astype(xp.uint32)) & xp.asarray(15, xp.uint32)).astype(xp.int32)
-    grass = r >= SPRITE - blade
-    cap = (r >= 5) & (r <= 9) & (ac <= xp.minimum(2 * r - 5, 9))
-    mushroom = ((ac <= 3) & (r >= 10)) | cap
-    shape = xp.where(kind == _GRASS_KIND, grass, xp.where(kind == _MUSHROOM_KIND, mushroom, flower))
-    return (kind > 0) & shape
+    """Whether texel (row r, column c), both in [0, 16), of plant ``kind`` is drawn; integer arrays of NumPy (xp=np)
+    or JAX (xp=jnp). The tracer evaluates this once per column visit, hence the packed nibble tables."""
+
+    def nibble(words, i):
+        word = xp.where(i < 8, xp.asarray(words[0], xp.uint32), xp.asarray(words[1], xp.uint32))
+        return ((word >> (4 * (i & 7)).astype(xp.uint32)) & xp.asarray(15, xp.uint32)).astype(xp.int32)
+
+    mushroom = kind == _MUSHROOM_KIND
+    lo = xp.where(mushroom, xp.asarray(_MUSHROOM_ROWS[0], xp.uint32), xp.asarray(_FLOWER_ROWS[0], xp.uint32))
+    hi = xp.where(mushroom, xp.asarray(_MUSHROOM_ROWS[1], xp.uint32), xp.asarray(_FLOWER_ROWS[1], xp.uint32))
+    row_run = xp.abs(2 * c - 15) <= nibble((lo, hi), r)
+    grass = r >= SPRITE - nibble((_GRASS_LO, _GRASS_HI), c)
+    return (kind > 0) & xp.where(kind == _GRASS_KIND, grass, row_run)
 
 
 def _plant_sprites() -> tuple[np.ndarray, np.ndarray]:
@@ -296,10 +302,10 @@ def _mob_models() -> dict[str, list[Box]]:
         "cow": _cow_like(cow, cow, cow_head) + [Box((0.0, 0.66, -0.15), (0.2, 0.08, 0.2), BoxStyle((232, 160, 165)))],
         "mushroom_cow": _cow_like(moo, moo, moo_head)
         + [
-            Box((0.16, 1.32, -0.28), (0.08, 0.12, 0.08), stem),
-            Box((0.16, 1.42, -0.28), (0.28, 0.10, 0.28), cap),
-            Box((-0.14, 1.32, 0.12), (0.08, 0.12, 0.08), stem),
-            Box((-0.14, 1.42, 0.12), (0.28, 0.10, 0.28), cap),
+            Box((0.15, 1.34, -0.28), (0.09, 0.16, 0.09), stem),
+            Box((0.15, 1.46, -0.28), (0.32, 0.12, 0.32), cap),
+            Box((-0.13, 1.34, 0.14), (0.09, 0.16, 0.09), stem),
+            Box((-0.13, 1.46, 0.14), (0.32, 0.12, 0.32), cap),
         ],
         "sheep": [
             Box((0.0, 0.85, -0.05), (0.80, 0.62, 1.00), wool),
@@ -329,7 +335,8 @@ def _mob_models() -> dict[str, list[Box]]:
             Box((0.0, 0.52, 0.40), (0.50, 0.44, 0.36), BoxStyle((58, 48, 40), (210, 20, 20), PATTERN_FACE)),
             # legs: four bars through the body, the outer ends resting on feet
             *[Box((0.0, 0.56, b), (1.34, 0.07, 0.07), BoxStyle((40, 34, 28))) for b in (-0.22, -0.06, 0.10, 0.26)],
-            *[Box((sa * 0.635, 0.28, b), (0.07, 0.56, 0.07), BoxStyle((40, 34, 28))) for sa in (1, -1) for b in (-0.22, 0.26)],
+            *[Box((sa * 0.635, 0.28, b), (0.07, 0.56, 0.07), BoxStyle((40, 34, 28)))
+              for sa in (1, -1) for b in (-0.22, 0.26)],
         ],
         "llama": [
             Box((0.0, 1.00, -0.10), (0.60, 0.55, 0.95), BoxStyle(llama, noise=0.12)),
@@ -556,7 +563,6 @@ def _rays(cam: Camera, shape=None):
 # plant word. One plant per column is drawn (the highest); terrain never stacks them.
 _PACKED_HEIGHT = 24
 _PLANT_Y_SHIFT, _PLANT_KIND_SHIFT = 24, 29  # packed word: opaque bits 0-23 | plant y + 1 (5 bits) | plant kind (3)
-_NO_HIT = 3e38  # the tracer's "nothing yet"
 _PLANT_KIND_LUT = [sum(int(PLANT_KIND[b]) << (3 * (b - 10 * k)) for b in range(10 * k, min(10 * k + 10, NUM_BLOCKS)))
                    for k in range((NUM_BLOCKS + 9) // 10)]  # 3-bit plant kind per block id, ten ids per word
 # voxel record: t (16 bits) | block (5) | face axis (2) | sprite (1) | sprite texel row (4) | column (4)
@@ -587,16 +593,9 @@ def _column_words(crop: chex.Array, opaque_bits: chex.Array) -> chex.Array:
     return jnp.stack(words + [plant_y1 | (plant_kind << 8)])
 
 
-def _pack_hit(t: chex.Array, axis: chex.Array, sprite: chex.Array) -> chex.Array:
-    """A float32 distance whose 3 lowest mantissa bits carry the face axis and the sprite flag (2^-20 relative)."""
-    bits = lax.bitcast_convert_type(t, jnp.uint32) & jnp.uint32(~7 & 0xFFFFFFFF)
-    return lax.bitcast_convert_type(bits | axis.astype(jnp.uint32) | (sprite.astype(jnp.uint32) << 2), jnp.float32)
-
-
-def _unpack_hit(hit: chex.Array):
-    bits = lax.bitcast_convert_type(hit, jnp.uint32)
-    t = lax.bitcast_convert_type(bits & jnp.uint32(~7 & 0xFFFFFFFF), jnp.float32)
-    return t, (bits & jnp.uint32(3)).astype(jnp.int32), ((bits >> 2) & jnp.uint32(1)) == 1
+# tracer hit: padded-crop column index (14 bits) | cell y (9) | face axis (2) | sprite (1); _NO_HIT: none yet
+_HIT_Y, _HIT_AXIS, _HIT_SPRITE = 14, 23, 25
+_NO_HIT = 0xFFFFFFFF
 
 
 class _Billboard(NamedTuple):
@@ -618,7 +617,8 @@ def _billboard_rays(origin, dx, dy, dz) -> _Billboard:
     inv_h2 = 1.0 / jnp.maximum(h2, 1e-12)
     inv_h = jnp.sqrt(inv_h2)
     ax, az = 0.5 - origin[0], 0.5 - origin[2]  # a cell's centre line relative to the eye is (cx + ax, cz + az)
-    # closest approach: t = ((cx + ax) dx + (cz + az) dz) / h2; offset to the viewer's right: ((cx+ax) dz - (cz+az) dx)/h
+    # closest approach: t = ((cx + ax) dx + (cz + az) dz) / h2;
+    # offset to the viewer's right: ((cx + ax) dz - (cz + az) dx) / h
     return _Billboard(
         t_x=dx * inv_h2,
         t_z=dz * inv_h2,
@@ -647,13 +647,15 @@ def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: i
     """First visible voxel surface along each ray: a 2-D DDA over the (x, z) columns, ``steps`` columns per ray.
 
     words: uint32[K, Cx, Cz] (``_column_words``); origin: float32[3] in crop coordinates; dx, dy, dz: float32[R]
-    unit directions. Returns float32[R] packed hits (``_pack_hit``); t > view means nothing within the view.
-    Only one carried array depends on the data, so XLA keeps the loop body to one expensive fusion.
+    unit directions. Returns uint32[R] hits: the first visible cell (``_HIT_*`` fields, column index in the crop
+    padded by one) or _NO_HIT. The distance is recomputed from the cell afterwards, exactly. Only one carried array
+    depends on the data, so XLA keeps the loop body to one expensive fusion.
     """
     # An empty one-column border: rays outside the crop read it (clipped index) instead of testing bounds.
     words = jnp.pad(words, ((0, 0), (1, 1), (1, 1)))
     origin = origin + jnp.array([1.0, 0.0, 1.0], jnp.float32)
     num_words, size_x, size_z = words.shape
+    assert size_x * size_z < (1 << _HIT_Y) and size_y <= (1 << (_HIT_AXIS - _HIT_Y)), "hit fields too narrow"
     packed = size_y <= _PACKED_HEIGHT
     flat = [words[w].reshape(-1) for w in range(num_words)]
     n = dx.shape[0]
@@ -714,14 +716,19 @@ def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: i
         y_hit, found = first_opaque(opaque_words, lo, hi)
         side = y_hit == y_in  # the cell the ray entered the column in: hit on a side face at t_in
         t_face = ((y_hit + descending).astype(jnp.float32) - origin[1]) * inv_y
-        t_opaque = jnp.where(found, jnp.where(side, t_in, t_face), _NO_HIT)
+        t_opaque = jnp.where(found, jnp.where(side, t_in, t_face), jnp.inf)
         axis = jnp.where(side, jnp.where(back_x > back_z, 0, 2), 1)
         t_plant, on_plant, _, _ = _billboard(plants, kind, cx, plant_y, cz)
         plant_first = on_plant & (t_plant < t_opaque)
-        # (past the view distance the y-range runs backwards and would yield false hits)
-        t_new = jnp.where(t_in < view, jnp.where(plant_first, t_plant, t_opaque), _NO_HIT)
-        # columns come in increasing t, so the first hit is also the smallest
-        hit = jnp.minimum(hit, _pack_hit(t_new, jnp.where(plant_first, 0, axis), plant_first))
+        col_bits = col.astype(jnp.uint32)
+        new = jnp.where(
+            plant_first,
+            col_bits | (plant_y.astype(jnp.uint32) << _HIT_Y) | jnp.uint32(1 << _HIT_SPRITE),
+            col_bits | (y_hit.astype(jnp.uint32) << _HIT_Y) | (axis.astype(jnp.uint32) << _HIT_AXIS),
+        )
+        # keep the first hit (past the view distance the y-range runs backwards and would give false ones)
+        first = (hit == jnp.uint32(_NO_HIT)) & (t_in < view) & (plant_first | found)
+        hit = jnp.where(first, new, hit)
         x_next = t_x < t_z
         cx = jnp.where(x_next, cx + step_x, cx)
         cz = jnp.where(x_next, cz, cz + step_z)
@@ -734,7 +741,7 @@ def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: i
             state = visit(state)
         return state
 
-    init = (jnp.full((n,), cx0), jnp.full((n,), cz0), t_x, t_z, jnp.full((n,), _NO_HIT, jnp.float32))
+    init = (jnp.full((n,), cx0), jnp.full((n,), cz0), t_x, t_z, jnp.full((n,), _NO_HIT, jnp.uint32))
     iterations = -(-steps // _UNROLL)
     if _EARLY_EXIT:
         # a rising ray above the tallest column of the crop can meet nothing more
@@ -751,7 +758,7 @@ def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: i
             t_in = jnp.maximum(jnp.maximum(t_x - delta_x, t_z - delta_z), 0.0)
             y = origin[1] + dy * t_in
             gone = ((y >= top) & ~descending) | ((y < 0) & descending)  # above everything, or below the world
-            return (i < iterations) & jnp.any((hit > view) & (t_in < view) & ~gone)
+            return (i < iterations) & jnp.any((hit == jnp.uint32(_NO_HIT)) & (t_in < view) & ~gone)
 
         _, final = lax.while_loop(cond, lambda c: (c[0] + 1, body(c[1])), (0, init))
     else:
@@ -760,26 +767,24 @@ def _trace_columns(words, origin, dx, dy, dz, view: float, size_y: int, steps: i
 
 
 def _resolve_hits(hit, crop, origin, dx, dy, dz, view: float) -> chex.Array:
-    """Voxel records uint32[R] (block, face, sprite texel) from the tracer's packed hits float32[R]."""
+    """Voxel records uint32[R] (distance, block, face, sprite texel) of the tracer's hits uint32[R]."""
     size_x, size_y, size_z = crop.shape
-    t, axis, sprite = _unpack_hit(hit)
-    d = (dx, dy, dz)
-    # The hit cell. Across the entered face its coordinate is the face plane's; along the face, the hit point is
-    # taken 1e-3 further along the ray, i.e. inside the cell just entered (t carries ~1e-6 relative error, and a
-    # plain floor at a face's edge can land in the neighbour). A sprite hit lies well inside its cell.
-    cell = []
-    for a in range(3):
-        at_hit = origin[a] + d[a] * t
-        across = jnp.round(at_hit) - jnp.where(d[a] < 0, 1.0, 0.0)
-        beyond = jnp.floor(origin[a] + d[a] * (t + 1e-3))
-        in_sprite = jnp.floor(at_hit + (1e-3 if a == 1 else 0.0))  # sprites' bottom rows sit on the cell floor
-        c = jnp.where(sprite, in_sprite, jnp.where((axis == a) & (t > 0), across, beyond))
-        cell.append(c.astype(jnp.int32))
-    x = jnp.clip(cell[0], 0, size_x - 1)
-    y = jnp.clip(cell[1], 0, size_y - 1)
-    z = jnp.clip(cell[2], 0, size_z - 1)
+    col = _field(hit, 0, _HIT_Y)
+    x, z = col // (size_z + 2) - 1, col % (size_z + 2) - 1  # the tracer's crop has a one-column border
+    y = _field(hit, _HIT_Y, _HIT_AXIS - _HIT_Y)
+    axis = _field(hit, _HIT_AXIS, 2)
+    sprite = _field(hit, _HIT_SPRITE, 1) == 1
+    x, y, z = jnp.clip(x, 0, size_x - 1), jnp.clip(y, 0, size_y - 1), jnp.clip(z, 0, size_z - 1)
     block = crop.reshape(-1)[(x * size_y + y) * size_z + z].astype(jnp.int32)
-    _, _, r, c = _billboard(_billboard_rays(origin, dx, dy, dz), jnp.asarray(PLANT_KIND)[block], x, y, z)
+    # distance: entry into the unit cell (slab test), or the plant billboard's closest approach
+    cell = (x.astype(jnp.float32), y.astype(jnp.float32), z.astype(jnp.float32))
+    near = []
+    for a, d in enumerate((dx, dy, dz)):
+        inv = _safe_inv(d)
+        near.append(jnp.minimum((cell[a] - origin[a]) * inv, (cell[a] + 1.0 - origin[a]) * inv))
+    t_cell = jnp.maximum(jnp.maximum(jnp.maximum(near[0], near[1]), near[2]), 0.0)
+    t_plant, _, r, c = _billboard(_billboard_rays(origin, dx, dy, dz), jnp.asarray(PLANT_KIND)[block], x, y, z)
+    t = jnp.where(sprite, t_plant, t_cell)
     record = (
         _pack_t(t, view)
         | (block.astype(jnp.uint32) << _VOX_BLOCK)
@@ -788,7 +793,7 @@ def _resolve_hits(hit, crop, origin, dx, dy, dz, view: float) -> chex.Array:
         | (jnp.clip(r, 0, SPRITE - 1).astype(jnp.uint32) << _VOX_ROW)
         | (jnp.clip(c, 0, SPRITE - 1).astype(jnp.uint32) << _VOX_COL)
     )
-    return jnp.where(t <= view, record, jnp.uint32(_T_NONE))
+    return jnp.where((hit != jnp.uint32(_NO_HIT)) & (t <= view), record, jnp.uint32(_T_NONE))
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -876,21 +881,23 @@ def _tiles(objs: _Objects, cam: Camera, view: float) -> _Tiles:
     return _Tiles((rows, th, cols, tw), index, score > -jnp.inf)
 
 
-def _tile(x):
-    """A per-tile value [rows, cols], broadcast over the pixels of tile layout [th, tw, rows, cols]. The tile grid is
-    the minor axes so that vector lanes run across tiles (a tile is only 8 pixels wide)."""
-    return x
+def _tile(x, tiles: _Tiles):
+    """A per-tile value [rows, cols] spread over its pixels, as [rows, 1, W] for pixel arrays [rows, th, W].
+
+    The image width stays the minor axis, so vector lanes run along image rows rather than across a tile's few
+    columns (tiles 6 pixels wide ran the object pass 2.3x slower than 8, and 8 is half an AVX-512 register)."""
+    return jnp.repeat(x, tiles.shape[3], axis=1)[:, None, :]
 
 
 def _to_tiles(x: chex.Array, tiles: _Tiles) -> chex.Array:
-    """[H, W] -> tile layout [th, tw, rows, cols]: element [a, b, i, j] is pixel (i * th + a, j * tw + b)."""
+    """[H, W] -> [rows, th, W]: image rows grouped by tile row (a reshape)."""
     rows, th, cols, tw = tiles.shape
-    return x.reshape(rows, th, cols, tw).transpose(1, 3, 0, 2)
+    return x.reshape(rows, th, cols * tw)
 
 
 def _from_tiles(x: chex.Array, tiles: _Tiles) -> chex.Array:
     rows, th, cols, tw = tiles.shape
-    return x.transpose(2, 0, 3, 1).reshape(rows * th, cols * tw)
+    return x.reshape(rows * th, cols * tw)
 
 
 def _slot_frames(objs: _Objects, cam: Camera, tiles: _Tiles):
@@ -915,7 +922,7 @@ def _trace_objects(objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> c
         best = jnp.zeros(dx.shape, jnp.uint32)  # slot | box | axis, already shifted
         for m, (cos, sin, o) in enumerate(frames):
             row = objs.row[tiles.index[..., m]]
-            la, ly, lb = _to_local(dx, dy, dz, _tile(cos), _tile(sin))
+            la, ly, lb = _to_local(dx, dy, dz, _tile(cos, tiles), _tile(sin, tiles))
             inv = (_safe_inv(la), _safe_inv(ly), _safe_inv(lb))
             # box faces relative to the eye in the object's frame: [rows, cols, B, 3]; invalid slots stay far away
             ok = tiles.valid[..., m, None, None]
@@ -924,8 +931,8 @@ def _trace_objects(objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> c
             for j in range(MAX_BOXES):
                 near, far = [], []
                 for a in range(3):
-                    t0 = _tile(rel_lo[:, :, j, a]) * inv[a]
-                    t1 = _tile(rel_hi[:, :, j, a]) * inv[a]
+                    t0 = _tile(rel_lo[:, :, j, a], tiles) * inv[a]
+                    t1 = _tile(rel_hi[:, :, j, a], tiles) * inv[a]
                     near.append(jnp.minimum(t0, t1))
                     far.append(jnp.maximum(t0, t1))
                 t_near = jnp.maximum(jnp.maximum(near[0], near[1]), near[2])
@@ -977,17 +984,18 @@ def _colour_objects(record, objs: _Objects, cam: Camera, tiles: _Tiles, view: fl
         lo = jnp.asarray(MODEL_BOX_LO)[row]  # [rows, cols, B, 3]
         size = jnp.maximum(jnp.asarray(MODEL_BOX_HI)[row] - lo, 1e-6)
         here = slot == m
-        cos, sin = jnp.where(here, _tile(c_m), cos), jnp.where(here, _tile(s_m), sin)
-        oa, oy, ob = (jnp.where(here, _tile(o_m[..., a]), v) for a, v in enumerate((oa, oy, ob)))
-        seg = jnp.where(here, _tile(objs.seg[idx]), seg)
-        seed = jnp.where(here, _tile(idx.astype(jnp.float32) * 1.7), seed)
+        cos, sin = jnp.where(here, _tile(c_m, tiles), cos), jnp.where(here, _tile(s_m, tiles), sin)
+        oa, oy, ob = (jnp.where(here, _tile(o_m[..., a], tiles), v) for a, v in enumerate((oa, oy, ob)))
+        seg = jnp.where(here, _tile(objs.seg[idx], tiles), seg)
+        seed = jnp.where(here, _tile(idx.astype(jnp.float32) * 1.7, tiles), seed)
         for j in range(MAX_BOXES):
             pick = here & (box == j)
-            look = jnp.where(pick, _tile(looks[..., j]), look)
-            second = jnp.where(pick, _tile(seconds[..., j]), second)
-            lo_a, lo_y = jnp.where(pick, _tile(lo[..., j, 0]), lo_a), jnp.where(pick, _tile(lo[..., j, 1]), lo_y)
-            inv_a = jnp.where(pick, _tile(1.0 / size[..., j, 0]), inv_a)
-            inv_y = jnp.where(pick, _tile(1.0 / size[..., j, 1]), inv_y)
+            look = jnp.where(pick, _tile(looks[..., j], tiles), look)
+            second = jnp.where(pick, _tile(seconds[..., j], tiles), second)
+            lo_a = jnp.where(pick, _tile(lo[..., j, 0], tiles), lo_a)
+            lo_y = jnp.where(pick, _tile(lo[..., j, 1], tiles), lo_y)
+            inv_a = jnp.where(pick, _tile(1.0 / size[..., j, 0], tiles), inv_a)
+            inv_y = jnp.where(pick, _tile(1.0 / size[..., j, 1], tiles), inv_y)
     da, dly, db = _to_local(dx, dy, dz, cos, sin)
     # the hit point in the object's frame, moved 0.01 inside across the entered face so that the texture lattice
     # does not flicker where a face lies on a lattice plane
@@ -1032,7 +1040,8 @@ def _voxel_colour(record, origin, dx, dy, dz, view: float):
     r = jnp.clip(jnp.floor(v * TEX).astype(jnp.int32), 0, TEX - 1)
     c = jnp.clip(jnp.floor(u * TEX).astype(jnp.int32), 0, TEX - 1)
     texel = jnp.asarray(BLOCK_TEXTURE_RGB)[((block * 3 + face) * TEX + r) * TEX + c]
-    sprite = jnp.asarray(SPRITE_RGB_WORD)[(block * SPRITE + _field(record, _VOX_ROW, 4)) * SPRITE + _field(record, _VOX_COL, 4)]
+    sprite_texel = (block * SPRITE + _field(record, _VOX_ROW, 4)) * SPRITE + _field(record, _VOX_COL, 4)
+    sprite = jnp.asarray(SPRITE_RGB_WORD)[sprite_texel]
     is_sprite = _field(record, _VOX_SPRITE, 1) == 1
     shade = jnp.where(axis == 0, SHADE_X, jnp.where(axis == 2, SHADE_Z, jnp.where(dy < 0, SHADE_TOP, SHADE_BOTTOM)))
     shade = jnp.where(is_sprite, 0.92, shade)
