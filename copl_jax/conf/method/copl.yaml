@@ -1,0 +1,2 @@
+# task representation: confidence map of the target word (COPL)
+name: copl

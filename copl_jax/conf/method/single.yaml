@@ -1,0 +1,2 @@
+# task representation: no task representation: single-task agent
+name: single

@@ -1,0 +1,2 @@
+# focal reward on the denoised confidence map, Gaussian kernel
+name: focal

@@ -1,0 +1,2 @@
+# focal reward w/o kernel (kernel of ones)
+name: focal_nokernel

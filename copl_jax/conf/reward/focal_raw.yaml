@@ -1,0 +1,2 @@
+# Focal[raw]: on the raw map, no denoising
+name: focal_raw

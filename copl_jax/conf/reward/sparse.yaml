@@ -1,0 +1,2 @@
+# environment reward only
+name: sparse

@@ -1,0 +1,167 @@
+"""The training program: rollout scan + GAE + PPO epochs, K updates per jitted call, seeds vmapped.
+
+    trainer = Trainer(run_config)
+    runner = trainer.init_seeds()               # RunnerState with a leading seed axis
+    runner, metrics = trainer.chunk(runner)     # K updates, one XLA program; metrics [S, K]
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import chex
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from copl_jax import rewards
+from copl_jax.agent.network import ActorCritic, AgentConfig, init_agent
+from copl_jax.agent.ppo import gae, make_optimizer, ppo_update
+from copl_jax.grounding import clip
+from copl_jax.train.config import RunConfig
+from copl_jax.train.rollout import (EnvCarry, NoveltyPredictor, NoveltyState, Stepper, make_grounder,
+                                    task_rep_dim)
+from copl_jax.world.env import make
+
+NOVELTY_LR = 1e-4
+
+
+@struct.dataclass
+class RunnerState:
+    params: Any
+    opt_state: Any
+    env: EnvCarry
+    novelty: NoveltyState
+    key: chex.PRNGKey
+    update: chex.Array  # int32[]: PPO updates done
+
+
+def load_grounding(cfg: RunConfig) -> clip.GroundingParams:
+    from copl_jax.grounding.pretrained import ASSETS, load_pretrained
+
+    return load_pretrained(cfg.grounding_path or ASSETS)
+
+
+class Trainer:
+    def __init__(self, cfg: RunConfig, grounding_params: clip.GroundingParams | None = None):
+        self.cfg = cfg
+        gparams = grounding_params if grounding_params is not None else load_grounding(cfg)
+        vit = gparams.image.config
+        w = cfg.world
+        if (w.image_height, w.image_width) != tuple(vit.image_hw):
+            raise ValueError(f"world.image_height x image_width = {w.image_height} x {w.image_width} does not match "
+                             f"the grounding model's input {vit.image_hw[0]} x {vit.image_hw[1]}; accepted: "
+                             f"{vit.image_hw[0]} x {vit.image_hw[1]} (or load another grounding model)")
+        self.env, self.env_params = make(cfg.env, render=True, world_size=w.world_size, pool_size=w.pool_size,
+                                         image_height=w.image_height, image_width=w.image_width, seed=w.seed)
+        self.grid = (vit.image_hw[0] // vit.patch, vit.image_hw[1] // vit.patch)
+        self.grounder = make_grounder(gparams, self.env.instructions, self.grid, cfg.kernel_sigma,
+                                      oracle=cfg.grounding == "oracle")
+        self.agent_config = AgentConfig(task_rep=cfg.task_rep, task_rep_dim=task_rep_dim(self.grounder, cfg.task_rep,
+                                                                                         self.grid),
+                                        num_tasks=len(self.env.instructions))
+        self.net = ActorCritic(self.agent_config)
+        self.optimizer = make_optimizer(cfg.ppo)
+        self.embed_dim = gparams.config.embed_dim
+        self.novelty_net = NoveltyPredictor(self.embed_dim)
+        self.novelty_optimizer = optax.adam(NOVELTY_LR)
+        self.stepper = Stepper(self.env, self.env_params, self.grounder, self.net, cfg.task_rep, cfg.reward,
+                               cfg.focal_coef, cfg.novelty_coef, cfg.clip_coef, cfg.ppo.gamma, cfg.num_final_slots,
+                               self.novelty_net)
+        self._chunk = jax.jit(jax.vmap(self.chunk_one), donate_argnums=0)
+        self._init = jax.jit(jax.vmap(self.init_one))
+
+    # ---------------------------------------------------------------------------------------------- state
+    def init_one(self, key: chex.PRNGKey) -> RunnerState:
+        k_net, k_env, k_nov, k_run = jax.random.split(key, 4)
+        params = init_agent(k_net, self.net, self.embed_dim)
+        pooled_dim = self.grid[0] * self.grid[1] * 3
+        nov_params = self.novelty_net.init(k_nov, jnp.zeros((1, pooled_dim)))
+        return RunnerState(
+            params=params, opt_state=self.optimizer.init(params),
+            env=self.stepper.reset(k_env, self.cfg.ppo.num_envs, self.cfg.stagger_starts),
+            novelty=NoveltyState(nov_params, self.novelty_optimizer.init(nov_params), rewards.RunningMoments.create()),
+            key=k_run, update=jnp.int32(0))
+
+    def init_seeds(self) -> RunnerState:
+        """Seeds ``cfg.seed .. cfg.seed + seeds - 1``, stacked on a leading axis."""
+        keys = jnp.stack([jax.random.PRNGKey(self.cfg.seed + s) for s in range(self.cfg.seeds)])
+        return self._init(keys)
+
+    # ---------------------------------------------------------------------------------------------- phases
+    def rollout(self, runner: RunnerState):
+        """``num_steps`` steps of every env: (runner, transitions [T, B], stats [T, B], reward-frame views)."""
+        key, k_roll = jax.random.split(runner.key)
+
+        def body(carry, k):
+            env, moments = carry
+            novelty = runner.novelty.replace(moments=moments)
+            env, transition, stats, view, new_moments = self.stepper.step(runner.params, env, k, novelty)
+            return (env, moments if new_moments is None else new_moments), (transition, stats, view)
+
+        (env, moments), (traj, stats, views) = jax.lax.scan(
+            body, (runner.env, runner.novelty.moments), jax.random.split(k_roll, self.cfg.ppo.num_steps))
+        return runner.replace(env=env, key=key, novelty=runner.novelty.replace(moments=moments)), traj, stats, views
+
+    def update_one(self, runner: RunnerState):
+        """One PPO update: rollout, GAE, epochs x minibatches (and the novelty predictor when it is used)."""
+        cfg = self.cfg.ppo
+        runner, traj, stats, views = self.rollout(runner)
+        env = runner.env
+        _, _, last_value = self.net.apply(runner.params, env.hidden, env.inputs, env.start)
+        advantages, targets = gae(traj.reward, traj.value, traj.done, last_value, cfg.gamma, cfg.gae_lambda)
+        key, k_ppo, k_nov = jax.random.split(runner.key, 3)
+        params, opt_state, ppo_metrics = ppo_update(self.net, self.optimizer, runner.params, runner.opt_state, traj,
+                                                    advantages, targets, k_ppo, cfg)
+        novelty, novelty_loss = runner.novelty, jnp.float32(0.0)
+        if self.cfg.reward == "ndclip":
+            novelty, novelty_loss = self._train_novelty(novelty, views.pooled, views.image_emb, k_nov)
+        runner = runner.replace(params=params, opt_state=opt_state, novelty=novelty, key=key,
+                                update=runner.update + 1)
+        return runner, dict(episode_metrics(stats, self.agent_config.num_tasks), **ppo_metrics,
+                            novelty_loss=novelty_loss, value_target_mean=targets.mean())
+
+    def _train_novelty(self, novelty: NoveltyState, pooled, target, key, minibatches: int = 4):
+        x = pooled.reshape(-1, pooled.shape[-1])
+        y = target.reshape(-1, target.shape[-1])
+        n = x.shape[0] // minibatches * minibatches
+        order = jax.random.permutation(key, x.shape[0])[:n].reshape(minibatches, -1)
+
+        def step(carry, idx):
+            params, opt_state = carry
+            loss, grads = jax.value_and_grad(
+                lambda p: jnp.mean(jnp.sum((self.novelty_net.apply(p, x[idx]) - y[idx]) ** 2, -1)))(params)
+            updates, opt_state = self.novelty_optimizer.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state), loss
+
+        (params, opt_state), losses = jax.lax.scan(step, (novelty.params, novelty.opt_state), order)
+        return novelty.replace(params=params, opt_state=opt_state), losses.mean()
+
+    def chunk_one(self, runner: RunnerState):
+        return jax.lax.scan(lambda r, _: self.update_one(r), runner, None, length=self.cfg.updates_per_chunk)
+
+    def chunk(self, runner: RunnerState):
+        """``updates_per_chunk`` updates of every seed in one jitted call (the input state is donated)."""
+        return self._chunk(runner)
+
+
+def episode_metrics(stats, num_tasks: int) -> dict:
+    """Per-update figures from the rollout's step stats [T, B] (episodes that ended during the rollout)."""
+    done = stats.done.astype(jnp.float32)
+    episodes = done.sum()
+    denom = jnp.maximum(episodes, 1.0)
+    success = (stats.done & stats.success).astype(jnp.float32)
+    per_task = jax.nn.one_hot(stats.task_id, num_tasks) * done[..., None]
+    return {
+        "episodes": episodes,
+        "success_rate": success.sum() / denom,
+        "return_mean": (stats.ep_return * done).sum() / denom,
+        "env_return_mean": (stats.ep_env_return * done).sum() / denom,
+        "length_mean": (stats.ep_length * done).sum() / denom,
+        "intrinsic_mean": stats.intrinsic.mean(),
+        "bootstrap_missed": stats.bootstrap_missed.astype(jnp.float32).sum(),
+        "task_episodes": per_task.sum((0, 1)),
+        "task_successes": (per_task * success[..., None]).sum((0, 1)),
+    }
+

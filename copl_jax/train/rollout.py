@@ -1,0 +1,318 @@
+"""One rollout step of the whole method, as pure functions over batched state:
+
+    action ~ policy(GRU, inputs_t)
+    world step (no render) -> auto-reset -> render the frame each env will show next, ONCE
+    grounding forward on that frame -> image embedding + confidence map -> agent inputs_{t+1}
+    for up to ``final_slots`` envs whose episode just ended: render and ground their final frame too, for the
+    reward on o_{t+1} and the value bootstrap at a time limit
+    reward = env reward + coef * intrinsic(o_{t+1})
+
+``Grounder`` holds every text-side constant (target embeddings, prompts, instruction embeddings) computed once
+outside the step, so the step only runs the image tower.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import chex
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from copl_jax import rewards
+from copl_jax.agent.network import ActorCritic, AgentInput
+from copl_jax.agent.ppo import Transition
+from copl_jax.grounding import clip
+from copl_jax.grounding.confidence import DENOISE_TAU, denoise, oracle_confidence_map
+from copl_jax.grounding.data import CLIP_FRAMES, instruction_captions, long_instruction
+from copl_jax.grounding.targets import extract_target, target_class_ids
+from copl_jax.grounding.tokenizer import tokenize
+from copl_jax.world.env import VoxelWorld
+from copl_jax.world.render import render
+from copl_jax.world.state import EnvParams, Observation, WorldState
+from copl_jax.world.tasks import TASKS
+
+NUM_CLIP_PROMPTS = 32  # the task prompt and 31 negatives, as MineCLIP's reward
+
+
+def _tree_select(pred, on_true, on_false):
+    return jax.tree.map(lambda a, b: jnp.where(pred.reshape(pred.shape + (1,) * (a.ndim - pred.ndim)), a, b),
+                        on_true, on_false)
+
+
+def _gather(tree, idx):
+    return jax.tree.map(lambda x: x[idx], tree)
+
+
+# ---------------------------------------------------------------------------------------------------- grounding
+@struct.dataclass
+class Grounder:
+    params: clip.GroundingParams
+    words: clip.TargetEmbeddings
+    oracle_ids: chex.Array  # int32[N, C]: ground-truth classes of each task's target, -1 padded (oracle only)
+    task_text: chex.Array  # float32[N, D]: the target word (lcrl_t) or the whole instruction (lcrl_i), unit
+    prompts: chex.Array  # float32[N, 32, D]: MineCLIP prompt embeddings, the task's first
+    zero_frame_emb: chex.Array  # float32[D]: image embedding of an all-black frame (window padding)
+    kernel: chex.Array  # float32[Hp, Wp]
+    oracle: bool = struct.field(pytree_node=False, default=False)
+    patch: int = struct.field(pytree_node=False, default=4)
+
+
+@struct.dataclass
+class FrameView:
+    """What the frozen model makes of one frame."""
+
+    image_emb: chex.Array  # float32[D], unit
+    raw_map: chex.Array  # float32[Hp, Wp]: the policy's task representation
+    reward_map: chex.Array  # float32[Hp, Wp]: denoised (0/1), the focal reward's
+    pooled: chex.Array  # float32[Hp * Wp * 3]: the frame averaged per patch, the novelty predictor's input
+
+
+def clip_prompts(instruction) -> list[str]:
+    """The task prompt in MineCLIP's long form, then 31 other instructions of the world as negatives."""
+    own = {instruction.text, long_instruction(instruction.text, instruction.biome, instruction.held_item)}
+    task = long_instruction(instruction.text, instruction.biome, instruction.held_item)
+    others = [c for c in instruction_captions(tuple(TASKS)) if c not in own]
+    if len(others) < NUM_CLIP_PROMPTS - 1:
+        raise ValueError(f"only {len(others)} negative prompts; MineCLIP's reward needs {NUM_CLIP_PROMPTS - 1}")
+    return [task] + others[:NUM_CLIP_PROMPTS - 1]
+
+
+def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, int], kernel_sigma: float,
+                  oracle: bool) -> Grounder:
+    """Every text-side constant for ``instructions``, computed once (outside the jitted program)."""
+    targets = [extract_target(i.text) for i in instructions]
+    words = clip.target_embeddings(params, targets)
+    ids = [target_class_ids(t) for t in targets]
+    width = max(len(c) for c in ids)
+    oracle_ids = np.full((len(ids), width), -1, np.int32)
+    for row, c in enumerate(ids):
+        oracle_ids[row, :len(c)] = c
+    unit = lambda x: x / jnp.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
+    encode = jax.jit(clip.encode_text)
+    instruction_emb = unit(encode(params, jnp.asarray(tokenize([i.text for i in instructions]))))
+    prompts = np.stack([np.asarray(unit(encode(params, jnp.asarray(tokenize(clip_prompts(i), truncate=True)))))
+                        for i in instructions])
+    h, w = grid
+    zero_emb, _ = clip.encode_frames(params, jnp.zeros((1, *params.image.config.image_hw, 3), jnp.uint8))
+    return Grounder(params=params, words=words, oracle_ids=jnp.asarray(oracle_ids),
+                    task_text=jnp.stack([words.target, instruction_emb]),  # [2, N, D], chosen by method below
+                    prompts=jnp.asarray(prompts), zero_frame_emb=unit(zero_emb[0]),
+                    kernel=rewards.gaussian_kernel(h, w, (h / kernel_sigma, w / kernel_sigma)),
+                    oracle=oracle, patch=params.image.config.patch)
+
+
+def ground(g: Grounder, rgb: chex.Array, seg: chex.Array, task_id: chex.Array) -> FrameView:
+    """rgb uint8[B, H, W, 3], seg int32[B, H, W], task_id int32[B] -> FrameView[B]."""
+    image_emb, patch_emb = clip.encode_frames(g.params, rgb)
+    if g.oracle:  # UPPER BOUND: ground truth instead of the model
+        raw = jax.vmap(oracle_confidence_map, in_axes=(0, 0, None))(seg, g.oracle_ids[task_id], g.patch)
+        reward_map = (raw > DENOISE_TAU).astype(jnp.float32)
+    else:
+        maps = jax.vmap(clip.task_confidence_maps, in_axes=(0, None, 0))(patch_emb, g.words, task_id)
+        raw, reward_map = maps.confidence, denoise(*maps)
+    b, hh, ww = rgb.shape[:3]
+    pooled = rgb.astype(jnp.float32).reshape(b, hh // g.patch, g.patch, ww // g.patch, g.patch, 3).mean((2, 4))
+    image_emb = image_emb / jnp.linalg.norm(image_emb, axis=-1, keepdims=True)
+    return FrameView(image_emb, raw, reward_map, pooled.reshape(b, -1) / 255.0)
+
+
+def agent_inputs(obs: Observation, view: FrameView, g: Grounder, task_rep: str) -> AgentInput:
+    if task_rep == "copl":
+        rep = view.raw_map.reshape(*view.raw_map.shape[:-2], -1)
+    elif task_rep in ("lcrl_t", "lcrl_i"):
+        rep = g.task_text[0 if task_rep == "lcrl_t" else 1][obs.task_id]
+    else:
+        rep = jnp.zeros(obs.task_id.shape + (1,), jnp.float32)
+    return AgentInput(compass=obs.compass, gps=obs.gps, voxels=obs.voxels, biome=obs.biome,
+                      prev_action=obs.prev_action, task_id=obs.task_id, image_emb=view.image_emb, task_rep=rep)
+
+
+def task_rep_dim(g: Grounder, task_rep: str, grid: tuple[int, int]) -> int:
+    if task_rep == "copl":
+        return grid[0] * grid[1]
+    return int(g.task_text.shape[-1]) if task_rep in ("lcrl_t", "lcrl_i") else 1
+
+
+# ---------------------------------------------------------------------------------------------------- novelty
+class NoveltyPredictor(nn.Module):
+    """ND_CLIP's predictor: the frame (averaged per patch) -> the frozen image embedding."""
+
+    out_dim: int
+
+    @nn.compact
+    def __call__(self, x):
+        x = nn.relu(nn.Dense(256)(x))
+        x = nn.relu(nn.Dense(256)(x))
+        return nn.Dense(self.out_dim)(x)
+
+
+@struct.dataclass
+class NoveltyState:
+    params: Any
+    opt_state: Any
+    moments: rewards.RunningMoments
+
+
+# ---------------------------------------------------------------------------------------------------- carry
+@struct.dataclass
+class RewardState:
+    prev_focal: chex.Array  # float32[B]: focal value of the current frame (Focal[delta])
+    window: chex.Array  # float32[B, 16, D]: the last image embeddings (MineCLIP reward), [B, 1, D] when unused
+
+
+@struct.dataclass
+class EpisodeStats:
+    ret: chex.Array  # float32[B]: return so far (env + intrinsic)
+    env_ret: chex.Array  # float32[B]
+    length: chex.Array  # int32[B]
+
+
+@struct.dataclass
+class EnvCarry:
+    env_state: WorldState  # [B]
+    inputs: AgentInput  # [B]: what the policy sees now
+    start: chex.Array  # bool[B]: the current step is an episode's first
+    hidden: chex.Array  # float32[B, H]
+    reward: RewardState
+    episode: EpisodeStats
+
+
+@struct.dataclass
+class StepStats:
+    done: chex.Array
+    success: chex.Array
+    ep_return: chex.Array
+    ep_env_return: chex.Array
+    ep_length: chex.Array
+    task_id: chex.Array
+    intrinsic: chex.Array
+    bootstrap_missed: chex.Array  # a time limit whose final frame had no slot: bootstrapped from V(s_t) instead
+
+
+class Stepper:
+    """Builds the batched step for one configuration (static Python, pure jitted functions)."""
+
+    def __init__(self, env: VoxelWorld, env_params: EnvParams, grounder: Grounder, net: ActorCritic,
+                 task_rep: str, reward: str, focal_coef: float, novelty_coef: float, clip_coef: float, gamma: float,
+                 final_slots: int, novelty_net: NoveltyPredictor | None = None):
+        self.env, self.params, self.g, self.net = env, env_params, grounder, net
+        self.lean = env_params.replace(render=False)
+        self.task_rep, self.reward = task_rep, reward
+        self.focal_coef, self.novelty_coef, self.clip_coef = focal_coef, novelty_coef, clip_coef
+        self.gamma, self.final_slots, self.novelty_net = gamma, final_slots, novelty_net
+
+    # -- frames
+    def frames(self, state: WorldState):
+        return jax.vmap(render, in_axes=(0, None))(state, self.params)
+
+    def view(self, state: WorldState) -> FrameView:
+        rgb, seg = self.frames(state)
+        return ground(self.g, rgb, seg, state.task_id)
+
+    def observe(self, state: WorldState) -> Observation:
+        return jax.vmap(self.env.observe, in_axes=(0, None))(state, self.lean)
+
+    def window_start(self, emb: chex.Array) -> chex.Array:
+        """A fresh MineCLIP window: black-frame embeddings, the current frame last."""
+        if self.reward != "mineclip":
+            return emb[:, None]
+        pad = jnp.broadcast_to(self.g.zero_frame_emb, (emb.shape[0], CLIP_FRAMES - 1, emb.shape[-1]))
+        return jnp.concatenate([pad, emb[:, None]], axis=1)
+
+    def focal_value(self, view: FrameView) -> chex.Array:
+        kernel = self.g.kernel
+        if self.reward == "focal_raw":
+            return rewards.focal_reward(view.raw_map, kernel)
+        if self.reward == "focal_nokernel":
+            return rewards.focal_reward(view.reward_map, jnp.ones_like(kernel))
+        return rewards.focal_reward(view.reward_map, kernel)
+
+    # -- reset
+    def reset(self, key: chex.PRNGKey, num_envs: int, stagger: bool) -> EnvCarry:
+        k_reset, k_stagger = jax.random.split(key)
+        state = jax.vmap(self.env.reset_state, in_axes=(0, None))(jax.random.split(k_reset, num_envs), self.lean)
+        if stagger:  # later episodes run their full length; only the first ones are cut, to spread time limits
+            limit = self.params.tasks.max_steps[state.task_id]
+            state = state.replace(step_count=jax.random.randint(k_stagger, (num_envs,), 0, limit).astype(jnp.int32))
+        view = self.view(state)
+        inputs = agent_inputs(self.observe(state), view, self.g, self.task_rep)
+        zeros = jnp.zeros(num_envs, jnp.float32)
+        return EnvCarry(
+            env_state=state, inputs=inputs, start=jnp.ones(num_envs, bool),
+            hidden=jnp.zeros((num_envs, self.net.config.hidden_size), jnp.float32),
+            reward=RewardState(prev_focal=self.focal_value(view), window=self.window_start(view.image_emb)),
+            episode=EpisodeStats(zeros, zeros, jnp.zeros(num_envs, jnp.int32)))
+
+    # -- step
+    def step(self, agent_params, carry: EnvCarry, key: chex.PRNGKey, novelty: NoveltyState | None):
+        """(carry, key) -> (carry, Transition, StepStats, reward frame view, novelty moments)."""
+        k_act, k_env, k_reset = jax.random.split(key, 3)
+        b = carry.start.shape[0]
+        hidden, dist, value = self.net.apply(agent_params, carry.hidden, carry.inputs, carry.start)
+        action = dist.sample(k_act)
+        log_prob = dist.log_prob(action)
+
+        obs_step, state_step, env_reward, terminated, truncated, info = jax.vmap(
+            self.env.step_env, in_axes=(0, 0, 0, None))(jax.random.split(k_env, b), carry.env_state, action,
+                                                        self.lean)
+        done = terminated | truncated
+        state_reset = jax.vmap(self.env.reset_state, in_axes=(0, None))(jax.random.split(k_reset, b), self.lean)
+        state_next = _tree_select(done, state_reset, state_step)
+        obs_next = _tree_select(done, self.observe(state_reset), obs_step)
+        # Final frames of the episodes that just ended (at most final_slots of them this step) are rendered and
+        # grounded in the same batch as the next frames: one renderer and one ViT call per step.
+        idx = jnp.argsort(~done, stable=True)[:self.final_slots]
+        slot_done = done[idx]
+        both = jax.tree.map(lambda a, f: jnp.concatenate([a, f[idx]]), state_next, state_step)
+        views = self.view(both)
+        next_view, final_view = _gather(views, slice(0, b)), _gather(views, slice(b, None))
+        inputs_next = agent_inputs(obs_next, next_view, self.g, self.task_rep)
+        final_inputs = agent_inputs(_gather(obs_step, idx), final_view, self.g, self.task_rep)
+        _, _, final_value_k = self.net.apply(agent_params, hidden[idx], final_inputs, jnp.zeros_like(slot_done))
+        has_final = jnp.zeros(b, bool).at[idx].set(slot_done)
+        final_value = jnp.zeros(b, jnp.float32).at[idx].set(final_value_k)
+        reward_view = _tree_select(has_final, jax.tree.map(lambda n, f: n.at[idx].set(f), next_view, final_view),
+                                   next_view)
+
+        # Intrinsic reward on o_{t+1} (the final frame when the episode ended).
+        window_next, moments = carry.reward.window, None
+        if self.reward in rewards.FOCAL_VARIANTS:
+            value_now = self.focal_value(reward_view)
+            intrinsic = value_now - carry.reward.prev_focal if self.reward == "focal_delta" else value_now
+            coef = self.focal_coef
+        elif self.reward == "mineclip":
+            window = jnp.concatenate([carry.reward.window[:, 1:], reward_view.image_emb[:, None]], axis=1)
+            video = clip.encode_video(self.g.params, window)
+            intrinsic = jax.vmap(rewards.clip_reward, in_axes=(0, 0, None))(
+                video, self.g.prompts[state_step.task_id], self.g.words.logit_scale)
+            window_next = _tree_select(done, self.window_start(next_view.image_emb), window)
+            coef = self.clip_coef
+        elif self.reward == "ndclip":
+            prediction = self.novelty_net.apply(novelty.params, reward_view.pooled)
+            intrinsic, moments = rewards.novelty_reward(prediction, reward_view.image_emb, novelty.moments)
+            coef = self.novelty_coef
+        else:
+            intrinsic, coef = jnp.zeros(b, jnp.float32), 0.0
+        intrinsic = jnp.where(done & ~has_final, 0.0, intrinsic)
+        total = env_reward + coef * intrinsic
+        # A time limit is not a terminal state: fold gamma * V(final observation) into the reward, then cut.
+        missed = truncated & ~has_final
+        bootstrap = jnp.where(has_final, final_value, value)
+        learn_reward = total + jnp.where(truncated, self.gamma * bootstrap, 0.0)
+
+        ep = carry.episode
+        ep_ret, ep_env, ep_len = ep.ret + total, ep.env_ret + env_reward, ep.length + 1
+        stats = StepStats(done=done, success=info["success"], ep_return=ep_ret, ep_env_return=ep_env,
+                          ep_length=ep_len, task_id=state_step.task_id, intrinsic=intrinsic, bootstrap_missed=missed)
+        keep = ~done
+        new_carry = EnvCarry(
+            env_state=state_next, inputs=inputs_next, start=done, hidden=hidden,
+            reward=RewardState(prev_focal=self.focal_value(next_view), window=window_next),
+            episode=EpisodeStats(ep_ret * keep, ep_env * keep, ep_len * keep))
+        transition = Transition(inputs=carry.inputs, start=carry.start, hidden=carry.hidden, action=action,
+                                log_prob=log_prob, value=value, reward=learn_reward, done=done)
+        return new_carry, transition, stats, reward_view, moments

@@ -1,0 +1,145 @@
+"""The trainer on a tiny configuration (8 x 12 frames, a one-block ViT, 4 envs, 10-step rollouts): the config
+layer's errors, determinism, a killed run resuming to the same metrics, NaN stops, and the rollout's rewards."""
+
+import csv
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from copl_jax.grounding.clip import GroundingConfig, init_grounding
+from copl_jax.grounding.vit import ViTConfig
+from copl_jax.train import Trainer, run_config
+from copl_jax.train.config import RunConfig
+from copl_jax.train.rollout import clip_prompts
+from copl_jax.train.run import RunStopped, train
+from copl_jax.world.tasks import TASKS
+
+TINY_GROUNDING = GroundingConfig(image=ViTConfig(image_hw=(8, 12), patch=4, width=16, depth=1, heads=2, embed_dim=64))
+TINY_OVERRIDES = ["env=hunt_cow", "num_envs=4", "ppo.num_steps=10", "ppo.minibatches=2", "ppo.epochs=2",
+                  "updates_per_chunk=1", "world.world_size=40", "world.pool_size=2", "world.image_height=8",
+                  "world.image_width=12", "progress=false"]
+
+
+def tiny_config(tmp_path, *extra) -> RunConfig:
+    return run_config(TINY_OVERRIDES + [f"out_dir={tmp_path}", *extra])
+
+
+@pytest.fixture(scope="module")
+def tiny_trainer(tmp_path_factory):
+    cfg = tiny_config(tmp_path_factory.mktemp("run"), "total_steps=120")
+    return Trainer(cfg, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
+
+
+def read_metrics(path):
+    with open(path / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ---------------------------------------------------------------------------------------------------- config
+def test_config_groups_compose_into_a_run_config():
+    cfg = run_config(["env=hunting", "method=lcrl_t", "reward=focal_delta", "ppo=paper", "seeds=2"])
+    assert (cfg.env, cfg.method, cfg.reward, cfg.seeds) == ("hunting", "lcrl_t", "focal_delta", 2)
+    assert cfg.ppo.num_envs == 4 and cfg.ppo.num_steps == 1000 and cfg.total_steps == 2_000_000
+    assert run_config(["env=hunt_cow"]).total_steps == 1_000_000
+    assert run_config(["env=hunt_cow", "num_envs=8"]).ppo.num_envs == 8
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["env=hunt_dragon"], "hunt_cow"),  # Hydra lists the accepted group values
+    (["method=clip"], "copl"),
+    (["reward=dense"], "focal"),
+    (["no_such_key=1"], "no_such_key"),
+])
+def test_bad_group_values_and_keys_are_refused(overrides, message):
+    from hydra.errors import HydraException
+
+    with pytest.raises((HydraException, ValueError), match=message):
+        run_config(overrides)
+
+
+def test_impossible_combinations_are_refused():
+    with pytest.raises(ValueError, match="method=single needs a single-task env"):
+        run_config(["env=hunting", "method=single"])
+    with pytest.raises(ValueError, match="seeds=0"):
+        run_config(["seeds=0"])
+    with pytest.raises(ValueError, match="multiple of chunk_length"):
+        run_config(["ppo.num_steps=15"])
+
+
+def test_mineclip_prompts_put_the_task_first_and_never_repeat_it():
+    ins = TASKS["hunt_cow"][0]
+    prompts = clip_prompts(ins)
+    assert prompts[0] == "hunt a cow on plains with a diamond sword"
+    assert len(prompts) == 32 and len(set(prompts)) == 32
+    assert "hunt a cow" not in prompts[1:]
+
+
+# ---------------------------------------------------------------------------------------------------- program
+def test_same_seed_gives_identical_metrics(tiny_trainer):
+    a, ma = tiny_trainer.chunk(tiny_trainer.init_seeds())
+    b, mb = tiny_trainer.chunk(tiny_trainer.init_seeds())
+    for k in ma:
+        np.testing.assert_array_equal(np.asarray(ma[k]), np.asarray(mb[k]), err_msg=k)
+    assert np.isfinite(np.asarray(ma["loss"])).all()
+
+
+def test_rollout_rewards_and_shapes(tiny_trainer):
+    runner = tiny_trainer.init_seeds()
+    one = jax.tree.map(lambda x: x[0], runner)
+    _, traj, stats, views = jax.jit(tiny_trainer.rollout)(one)
+    t, b = 10, 4
+    assert traj.reward.shape == (t, b) and traj.inputs.task_rep.shape == (t, b, 6)  # 2 x 3 map, flattened
+    assert views.reward_map.shape == (t, b, 2, 3)
+    assert set(np.unique(np.asarray(views.reward_map))) <= {0.0, 1.0}
+    # no success in 10 random steps is possible only via env reward 100; intrinsic = focal in [0, 1] times 5
+    intrinsic = np.asarray(stats.intrinsic)
+    assert (intrinsic >= 0).all() and (intrinsic <= 1).all()
+    # the first stored step of every env is an episode start (the GRU starts from zero)
+    assert np.asarray(traj.start[0]).all()
+
+
+def test_killed_run_resumes_to_the_same_metrics(tiny_trainer, tmp_path):
+    base = dataclasses.replace(tiny_trainer.cfg, total_steps=120)  # 3 updates of 40 steps
+    straight = train(dataclasses.replace(base, out_dir=str(tmp_path / "straight")), trainer=tiny_trainer)
+    interrupted = dataclasses.replace(base, out_dir=str(tmp_path / "interrupted"))
+    train(interrupted, max_chunks=1, trainer=tiny_trainer)  # "killed" after the first chunk's checkpoint
+    assert len(read_metrics(tmp_path / "interrupted")) == 1
+    train(interrupted, trainer=tiny_trainer)
+    rows_a, rows_b = read_metrics(straight), read_metrics(tmp_path / "interrupted")
+    assert [r["update"] for r in rows_b] == ["1", "2", "3"]
+    for ra, rb in zip(rows_a, rows_b):
+        for k in ra:
+            if k != "time_s":
+                assert ra[k] == rb[k], (k, ra[k], rb[k])
+
+
+def test_resume_with_other_settings_is_refused(tiny_trainer, tmp_path):
+    cfg = dataclasses.replace(tiny_trainer.cfg, out_dir=str(tmp_path), total_steps=40)
+    train(cfg, trainer=tiny_trainer)
+    with pytest.raises(ValueError, match="focal_coef"):
+        train(dataclasses.replace(cfg, focal_coef=50.0), trainer=tiny_trainer)
+
+
+def test_nan_stops_the_run_and_keeps_the_checkpoint(tiny_trainer, tmp_path):
+    cfg = dataclasses.replace(tiny_trainer.cfg, out_dir=str(tmp_path), total_steps=80)
+    train(cfg, max_chunks=1, trainer=tiny_trainer)
+
+    class Poisoned:  # the same trainer whose next chunk returns NaN losses
+        env = tiny_trainer.env
+
+        def init_seeds(self):
+            return tiny_trainer.init_seeds()
+
+        def chunk(self, runner):
+            runner, metrics = tiny_trainer.chunk(runner)
+            return runner, dict(metrics, loss=jnp.full_like(metrics["loss"], jnp.nan))
+
+    with pytest.raises(RunStopped, match="update 2"):
+        train(cfg, trainer=Poisoned())
+    assert [r["update"] for r in read_metrics(tmp_path)] == ["1"]
+    from copl_jax.train.run import checkpoint_manager
+
+    assert checkpoint_manager(tmp_path).latest_step() == 1
