@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
+import resource
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-RESULTS = Path(__file__).resolve().parent / "results"
+# Where result files go; run_all.py (or you) can point COPL_BENCH_RESULTS elsewhere, e.g. for a smoke run that must
+# not overwrite the committed figures.
+RESULTS = Path(os.environ.get("COPL_BENCH_RESULTS", Path(__file__).resolve().parent / "results"))
 
 
 def machine() -> str:
@@ -84,3 +90,188 @@ def uniform_multidiscrete(dims):
         return jax.vmap(one)(keys)
 
     return sample
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# Ahead-of-time compiled timing, XLA's cost and memory analyses, peak memory. Used by bench_stages, bench_roofline
+# and bench_scaling; device-agnostic (CPU or GPU).
+
+_CACHE_HITS = [0]
+
+
+def _count_cache_hits(name, **_):
+    if name == "/jax/compilation_cache/cache_hits":
+        _CACHE_HITS[0] += 1
+
+
+try:  # run_all.py may switch on jax's persistent compilation cache; say where a compile time is a cache hit
+    jax.monitoring.register_event_listener(_count_cache_hits)
+except Exception:  # noqa: BLE001 - the figures just lose their cache marker
+    pass
+
+
+def compile_timed(fn, *args):
+    """AOT-compile the jitted ``fn`` for ``args``: (compiled, {"lower_s": trace + lower, "compile_s": XLA,
+    "cache_hit": whether XLA's compile came from jax's persistent compilation cache}).
+
+    Calling ``compiled(*args)`` afterwards runs exactly that executable (no second trace or compile)."""
+    t0 = time.perf_counter()
+    lowered = fn.lower(*args)
+    t1 = time.perf_counter()
+    hits = _CACHE_HITS[0]
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    return compiled, {"lower_s": t1 - t0, "compile_s": t2 - t1, "cache_hit": _CACHE_HITS[0] > hits}
+
+
+def compile_note(r: dict) -> str:
+    """'lower + compile' seconds for a table cell, marked where the compile was a persistent-cache hit."""
+    return f"{r['lower_s']:.1f} + {r['compile_s']:.1f}" + (" (cached)" if r.get("cache_hit") else "")
+
+
+def xla_flops(compiled) -> float | None:
+    """FLOPs of one call of ``compiled`` by XLA's cost analysis (None where the backend gives none).
+
+    Caveat: XLA's HloCostAnalysis counts a while loop's body once (``lax.scan`` included), not once per iteration."""
+    try:
+        cost = compiled.cost_analysis()
+    except Exception:  # noqa: BLE001 - some backends raise instead of returning nothing
+        return None
+    if isinstance(cost, (list, tuple)):  # older jax: one dict per device/partition
+        cost = cost[0] if cost else None
+    if not cost or "flops" not in cost:
+        return None
+    return float(cost["flops"])
+
+
+def xla_memory(compiled) -> dict | None:
+    """Bytes by XLA's buffer assignment for one call of ``compiled``: arguments, outputs, temporaries, generated
+    code, and ``total`` (their sum less aliased buffers; or XLA's own ``peak_memory_in_bytes`` where it is larger).
+
+    This is what the executable needs on its device beyond constants folded into it; it leaves out the process's
+    own footprint (the Python runtime, jax, other live arrays). None where the backend gives no analysis."""
+    try:
+        m = compiled.memory_analysis()
+    except Exception:  # noqa: BLE001
+        return None
+    if m is None:
+        return None
+    out = {k: int(getattr(m, f"{k}_size_in_bytes", 0) or 0)
+           for k in ("argument", "output", "alias", "temp", "generated_code")}
+    out["total"] = out["argument"] + out["output"] - out["alias"] + out["temp"] + out["generated_code"]
+    peak = int(getattr(m, "peak_memory_in_bytes", 0) or 0)
+    out["peak_reported"] = peak
+    out["total"] = max(out["total"], peak)
+    return out
+
+
+def max_rss_bytes() -> int:
+    """Peak resident set size of this process so far (Linux reports KiB, macOS bytes)."""
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(rss if sys.platform == "darwin" else rss * 1024)
+
+
+def device_peak_bytes() -> int | None:
+    """Peak bytes in use on the default device since the process started (GPU/TPU allocators; None on CPU)."""
+    try:
+        stats = jax.devices()[0].memory_stats()
+    except Exception:  # noqa: BLE001
+        return None
+    if not stats:
+        return None
+    return int(stats.get("peak_bytes_in_use", stats.get("bytes_in_use", 0)))
+
+
+def memory_in_subprocess(script: str, label: str, extra_args: list[str], timeout: float = 900.0) -> dict:
+    """Run ``script --measure-one LABEL extra_args`` in a fresh Python process; it builds and compiles only that
+    configuration, runs it once, and prints one JSON line (``print_child_result``). Returns that dict, or
+    ``{"error": ...}``. A fresh process per configuration gives an honest peak RSS (and device peak)."""
+    cmd = [sys.executable, script, "--measure-one", label, *extra_args]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
+    except subprocess.TimeoutExpired:
+        return {"error": f"timed out after {timeout:.0f} s"}
+    for line in reversed(proc.stdout.splitlines()):
+        if line.startswith("CHILD_RESULT "):
+            return json.loads(line[len("CHILD_RESULT "):])
+    return {"error": f"exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:] or proc.stdout[-200:]}"}
+
+
+def child_measure(fn, args_fn, rss_before: int) -> dict:
+    """In a ``--measure-one`` child: compile ``fn`` for ``args_fn(0)``, run it once, report first-call time and
+    peak memory (process RSS, and the device allocator's peak where there is one)."""
+    t0 = time.perf_counter()
+    compiled, times = compile_timed(fn, *args_fn(0))
+    jax.block_until_ready(compiled(*args_fn(0)))
+    return dict(times, first_call_s=time.perf_counter() - t0, rss_before_bytes=rss_before,
+                max_rss_bytes=max_rss_bytes(), device_peak_bytes=device_peak_bytes(), xla_memory=xla_memory(compiled))
+
+
+def print_child_result(result: dict) -> None:
+    print("CHILD_RESULT " + json.dumps(result), flush=True)
+
+
+def interleaved_compiled(fns: dict, repeats: int = 3, min_call_s: float = 0.0) -> dict:
+    """Like ``interleaved_rates`` but ahead-of-time: ``fns`` maps label -> (jitted fn, args_fn, units per call),
+    where ``args_fn(i)`` gives the arguments for call ``i`` (e.g. a fresh PRNG key) and "units" are env steps or
+    frames. Each fn is compiled (trace, lower, XLA compile timed apart) and run once; then all are timed in turn
+    ``repeats`` times (A B C A B C ...) so a busy machine slows all of them alike. With ``min_call_s`` a timed
+    measurement repeats the call until it lasts about that long (useful on fast accelerators).
+
+    Returns per label: ``rate`` (median units/s), ``runs``, ``lower_s``, ``compile_s``, ``first_call_s`` (trace
+    + compile + first run: the wait before the first result), ``calls_per_run``, ``flops``, ``xla_memory``."""
+    out, compiled_fns = {}, {}
+    for label, (fn, args_fn, units) in fns.items():
+        t0 = time.perf_counter()
+        compiled, times = compile_timed(fn, *args_fn(0))
+        t1 = time.perf_counter()
+        jax.block_until_ready(compiled(*args_fn(0)))
+        first_run = time.perf_counter() - t1
+        compiled_fns[label] = compiled
+        calls = max(1, math.ceil(min_call_s / max(first_run, 1e-6))) if min_call_s else 1
+        out[label] = dict(times, first_call_s=time.perf_counter() - t0, first_run_s=first_run, runs=[],
+                          calls_per_run=calls, units_per_call=units, flops=xla_flops(compiled),
+                          xla_memory=xla_memory(compiled))
+    for r in range(repeats):
+        for label, (fn, args_fn, units) in fns.items():
+            compiled, calls = compiled_fns[label], out[label]["calls_per_run"]
+            args = [args_fn(r * calls + c + 1) for c in range(calls)]
+            jax.block_until_ready(args)
+            t0 = time.perf_counter()
+            for a in args:
+                res = compiled(*a)
+            jax.block_until_ready(res)
+            out[label]["runs"].append(units * calls / (time.perf_counter() - t0))
+    for label in fns:
+        out[label]["rate"] = statistics.median(out[label]["runs"]) if out[label]["runs"] else float("nan")
+    return out
+
+
+def key_args(i: int):
+    """args_fn for rollouts that take one PRNG key."""
+    return (jax.random.PRNGKey(i),)
+
+
+def fmt_bytes(n) -> str:
+    if n is None:
+        return "n/a"
+    for unit, size in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if abs(n) >= size:
+            return f"{n / size:,.2f} {unit}" if unit == "GB" else f"{n / size:,.0f} {unit}"
+    return f"{n} B"
+
+
+def craftax_rollout(num_envs: int, num_steps: int, name: str = "Craftax-Classic-Symbolic-v1",
+                    consume_obs: bool = False):
+    """Jitted (key) -> scalar: ``num_steps`` auto-resetting random-policy steps of ``num_envs`` Craftax envs (the
+    same rollout as bench_world.py and bench_world_render.py)."""
+    from craftax.craftax_env import make_craftax_env_from_name
+
+    env = make_craftax_env_from_name(name, auto_reset=True)
+    params = env.default_params
+    n_actions = env.action_space(params).n
+
+    def sampler(keys):
+        return jax.vmap(lambda k: jax.random.randint(k, (), 0, n_actions))(keys)
+
+    return random_rollout(env, params, num_envs, num_steps, sampler, consume_obs=consume_obs)

@@ -143,3 +143,44 @@ def test_nan_stops_the_run_and_keeps_the_checkpoint(tiny_trainer, tmp_path):
     from copl_jax.train.run import checkpoint_manager
 
     assert checkpoint_manager(tmp_path).latest_step() == 1
+
+
+# ---------------------------------------------------------------------------------------------------- tools
+def test_evaluate_plot_and_transfer_checks(tiny_trainer, tmp_path):
+    from copl_jax.evaluate import check_transfer, evaluate, summary_markdown
+    from copl_jax.grounding.pretrained import save_pretrained
+    from copl_jax.plot import load_curves, plot
+
+    weights = tmp_path / "grounding"
+    save_pretrained(tiny_trainer.grounder.params, weights, {"note": "tiny random weights for tests"})
+    cfg = dataclasses.replace(tiny_trainer.cfg, out_dir=str(tmp_path / "run"), total_steps=80,
+                              grounding_path=str(weights))
+    train(cfg, trainer=tiny_trainer)
+    steps, mean, se, seeds = load_curves(tmp_path / "run", "success_rate", smooth=1)
+    assert list(steps) == [40, 80] and seeds == 1 and (se == 0).all()
+    plot([str(tmp_path / "run")], ["success_rate", "return_mean"], str(tmp_path / "c.png"), smooth=2)
+    assert (tmp_path / "c.png").stat().st_size > 0
+    with pytest.raises(ValueError, match="unknown metric 'nope'"):
+        load_curves(tmp_path / "run", "nope", 1)
+
+    rows, run_cfg, update = evaluate(str(tmp_path / "run"), episodes=3)
+    assert update == 2 and len(rows) == 1 and rows[0]["episodes"] == 3
+    assert 0.0 <= rows[0]["success"] <= 1.0 and 1 <= rows[0]["mean_length"] <= 200
+    assert "hunt a cow" in summary_markdown(rows, run_cfg, "hunt_cow", update, "cmd")
+
+    check_transfer("copl", "hunting", "hunting_unseen")  # a grounded agent may go anywhere
+    with pytest.raises(ValueError, match="method=onehot cannot be evaluated on env=hunting_unseen"):
+        check_transfer("onehot", "hunting", "hunting_unseen")
+    with pytest.raises(ValueError, match="unknown env 'nowhere'"):
+        check_transfer("copl", "hunting", "nowhere")
+
+
+def test_chunked_grounding_forward_equals_one_batch(tiny_trainer):
+    from copl_jax.grounding.clip import encode_frames
+    from copl_jax.train.rollout import encode_frames_chunked
+
+    rgb = jax.random.randint(jax.random.PRNGKey(1), (21, 8, 12, 3), 0, 256).astype(jnp.uint8)  # 21 = 2 x 8 + 5
+    params = tiny_trainer.grounder.params
+    for whole, chunked in zip(encode_frames(params, rgb), jax.jit(encode_frames_chunked)(params, rgb)):
+        assert whole.shape == chunked.shape
+        np.testing.assert_allclose(chunked, whole, rtol=1e-4, atol=1e-5)

@@ -9,4 +9,18 @@
 from copl_jax.train.config import RunConfig, compose, run_config
 from copl_jax.train.program import RunnerState, Trainer
 
-__all__ = ["RunConfig", "RunnerState", "Trainer", "compose", "run_config"]
+
+
+def bench_rollout(num_envs: int, num_steps: int):  # benchmarks/bench_stages.py hook (d)
+    from copl_jax.train.bench import bench_rollout as hook
+
+    return hook(num_envs, num_steps)
+
+
+def bench_train(num_envs: int, num_steps: int):  # benchmarks/bench_stages.py hook (e)
+    from copl_jax.train.bench import bench_train as hook
+
+    return hook(num_envs, num_steps)
+
+
+__all__ = ["RunConfig", "RunnerState", "Trainer", "bench_rollout", "bench_train", "compose", "run_config"]

@@ -44,7 +44,10 @@ def load_grounding(cfg: RunConfig) -> clip.GroundingParams:
 
 
 class Trainer:
-    def __init__(self, cfg: RunConfig, grounding_params: clip.GroundingParams | None = None):
+    def __init__(self, cfg: RunConfig, grounding_params: clip.GroundingParams | None = None,
+                 agent_num_tasks: int | None = None):
+        """``agent_num_tasks``: the critic's task one-hot size when it differs from this env's (evaluating an agent
+        trained on another task set)."""
         self.cfg = cfg
         gparams = grounding_params if grounding_params is not None else load_grounding(cfg)
         vit = gparams.image.config
@@ -60,17 +63,20 @@ class Trainer:
                                       oracle=cfg.grounding == "oracle")
         self.agent_config = AgentConfig(task_rep=cfg.task_rep, task_rep_dim=task_rep_dim(self.grounder, cfg.task_rep,
                                                                                          self.grid),
-                                        num_tasks=len(self.env.instructions))
+                                        num_tasks=agent_num_tasks or len(self.env.instructions))
         self.net = ActorCritic(self.agent_config)
         self.optimizer = make_optimizer(cfg.ppo)
         self.embed_dim = gparams.config.embed_dim
         self.novelty_net = NoveltyPredictor(self.embed_dim)
         self.novelty_optimizer = optax.adam(NOVELTY_LR)
-        self.stepper = Stepper(self.env, self.env_params, self.grounder, self.net, cfg.task_rep, cfg.reward,
-                               cfg.focal_coef, cfg.novelty_coef, cfg.clip_coef, cfg.ppo.gamma, cfg.num_final_slots,
-                               self.novelty_net)
+        self.stepper = self.make_stepper(self.env_params, self.grounder)
         self._chunk = jax.jit(jax.vmap(self.chunk_one), donate_argnums=0)
         self._init = jax.jit(jax.vmap(self.init_one))
+
+    def make_stepper(self, env_params, grounder) -> Stepper:
+        cfg = self.cfg
+        return Stepper(self.env, env_params, grounder, self.net, cfg.task_rep, cfg.reward, cfg.focal_coef,
+                       cfg.novelty_coef, cfg.clip_coef, cfg.ppo.gamma, cfg.num_final_slots, self.novelty_net)
 
     # ---------------------------------------------------------------------------------------------- state
     def init_one(self, key: chex.PRNGKey) -> RunnerState:

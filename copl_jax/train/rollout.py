@@ -105,9 +105,27 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
                     oracle=oracle, patch=params.image.config.patch)
 
 
+GROUNDING_CHUNK = 8  # frames per ViT call inside the step
+
+
+def encode_frames_chunked(params: clip.GroundingParams, rgb: chex.Array, chunk: int = GROUNDING_CHUNK):
+    """``clip.encode_frames`` on [B, H, W, 3] in chunks of ``chunk`` frames (``lax.map``), same results.
+
+    On a CPU the whole-batch forward is bound by its large temporaries (a 160-token ViT on 64 frames keeps ~160 MB
+    live, re-faulted on every call); chunks of 8 frames stay in cache and ran 1.7x faster in
+    benchmarks/bench_roofline.py."""
+    b = rgb.shape[0]
+    if b <= chunk:
+        return clip.encode_frames(params, rgb)
+    pad = (-b) % chunk
+    x = jnp.pad(rgb, ((0, pad),) + ((0, 0),) * (rgb.ndim - 1)).reshape(-1, chunk, *rgb.shape[1:])
+    emb, patch = jax.lax.map(lambda c: clip.encode_frames(params, c), x)
+    return emb.reshape(-1, emb.shape[-1])[:b], patch.reshape(-1, *patch.shape[2:])[:b]
+
+
 def ground(g: Grounder, rgb: chex.Array, seg: chex.Array, task_id: chex.Array) -> FrameView:
     """rgb uint8[B, H, W, 3], seg int32[B, H, W], task_id int32[B] -> FrameView[B]."""
-    image_emb, patch_emb = clip.encode_frames(g.params, rgb)
+    image_emb, patch_emb = encode_frames_chunked(g.params, rgb)
     if g.oracle:  # UPPER BOUND: ground truth instead of the model
         raw = jax.vmap(oracle_confidence_map, in_axes=(0, 0, None))(seg, g.oracle_ids[task_id], g.patch)
         reward_map = (raw > DENOISE_TAU).astype(jnp.float32)
@@ -191,6 +209,8 @@ class StepStats:
     task_id: chex.Array
     intrinsic: chex.Array
     bootstrap_missed: chex.Array  # a time limit whose final frame had no slot: bootstrapped from V(s_t) instead
+    kills: chex.Array  # int32: animals of any kind killed this step (for precision)
+    failure: chex.Array  # bool: the episode failed this step (a wrong target of the domain)
 
 
 class Stepper:
@@ -204,6 +224,7 @@ class Stepper:
         self.task_rep, self.reward = task_rep, reward
         self.focal_coef, self.novelty_coef, self.clip_coef = focal_coef, novelty_coef, clip_coef
         self.gamma, self.final_slots, self.novelty_net = gamma, final_slots, novelty_net
+        self.greedy = False  # evaluation may take the most probable action instead of sampling
 
     # -- frames
     def frames(self, state: WorldState):
@@ -253,7 +274,7 @@ class Stepper:
         k_act, k_env, k_reset = jax.random.split(key, 3)
         b = carry.start.shape[0]
         hidden, dist, value = self.net.apply(agent_params, carry.hidden, carry.inputs, carry.start)
-        action = dist.sample(k_act)
+        action = dist.mode() if self.greedy else dist.sample(k_act)
         log_prob = dist.log_prob(action)
 
         obs_step, state_step, env_reward, terminated, truncated, info = jax.vmap(
@@ -307,7 +328,8 @@ class Stepper:
         ep = carry.episode
         ep_ret, ep_env, ep_len = ep.ret + total, ep.env_ret + env_reward, ep.length + 1
         stats = StepStats(done=done, success=info["success"], ep_return=ep_ret, ep_env_return=ep_env,
-                          ep_length=ep_len, task_id=state_step.task_id, intrinsic=intrinsic, bootstrap_missed=missed)
+                          ep_length=ep_len, task_id=state_step.task_id, intrinsic=intrinsic, bootstrap_missed=missed,
+                          kills=info["killed"].sum(-1).astype(jnp.int32), failure=info["failure"])
         keep = ~done
         new_carry = EnvCarry(
             env_state=state_next, inputs=inputs_next, start=done, hidden=hidden,

@@ -208,3 +208,18 @@ def _log_tensorboard(writer, rows: list[dict], seeds: int) -> None:
             values = [r[name] for r in group if not math.isnan(r[name])]
             if values:
                 writer.add_scalar(f"train/{name}", float(np.mean(values)), step)
+
+
+def load_run(run_dir: str | Path) -> tuple[RunConfig, dict, int]:
+    """(config, agent params with a leading seed axis, update) of the newest checkpoint in ``run_dir``."""
+    run = Path(run_dir)
+    if not (run / "config.json").exists():
+        raise FileNotFoundError(f"{run} is not a run directory (no config.json); make one with python -m copl_jax.train")
+    cfg = RunConfig.from_dict(json.loads((run / "config.json").read_text()))
+    manager = checkpoint_manager(run)
+    step = manager.latest_step()
+    if step is None:
+        raise FileNotFoundError(f"{run / 'checkpoints'} holds no checkpoint yet")
+    raw = manager.restore(step, args=ocp.args.StandardRestore())  # as saved: nested dicts of arrays
+    manager.close()
+    return cfg, raw["params"], step

@@ -1,0 +1,242 @@
+"""How cost grows: env steps/s and memory against env count, resolution (1x, 2x, 4x pixels), ViT width/depth and
+world size, one factor at a time from the default (64 envs, 40x64, the shipped ViT, 64 x 64 world).
+
+    python benchmarks/bench_scaling.py [--factors envs,resolution,vit,world] [--stage grounding] [--repeats 3]
+
+Env count, resolution and world size time a whole stage of bench_stages.py (``--stage``: world, render or
+grounding = world + render + grounding forward; random policy, auto-reset, task set hunting). At 2x and 4x pixels
+the grounding stage keeps the shipped ViT's 4-pixel patches (so tokens grow with pixels; a frame whose size is not
+a multiple of 4 is zero-padded at the bottom/right) and fresh weights; the table beside it also times the
+grounding forward alone for the configs of ``VIT_CONFIGS`` and for same-grid alternatives. ViT width/depth time
+the grounding forward alone (fresh weights, random frames, ``--vit-batch`` frames a call): its cost is
+independent of the world, and that keeps each point's compile to seconds. Every group is timed interleaved with
+its own default point, so each row's ratio to the default holds on a noisy machine. Memory as in bench_stages.py
+(``--memory xla`` | ``rss``). Writes benchmarks/results/scaling.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import dataclasses
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+if "rss" in sys.argv or "--measure-one" in sys.argv:
+    # peak-memory children beside a parent: on a GPU neither may grab 75% of the device up front
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench_stages import BUILDERS, grounding_rollout, scan_steps  # noqa: E402
+from common import (child_measure, compile_note, fmt_bytes, interleaved_compiled, key_args, machine,  # noqa: E402
+                    max_rss_bytes, memory_in_subprocess, print_child_result, write_results)
+from copl_jax.grounding.vit import DEFAULT_VIT, VIT_CONFIGS, ViTConfig  # noqa: E402
+
+BASE = {"envs": 64, "resolution": "1x", "world": 64}
+RESOLUTIONS = {"1x": (40, 64), "2x": (56, 90), "4x": (80, 128)}  # as bench_world_render.py / bench_render.py
+
+
+def padded(hw, patch):
+    return tuple(-(-x // patch) * patch for x in hw)
+
+
+def parse_vit(spec: str) -> ViTConfig:
+    """A VIT_CONFIGS name, or 'WIDTHxDEPTH[/pPATCH][@HxW]': the default ViT (40x64, 4-pixel patches) with that
+    width, depth, patch and input size, e.g. '128x4', '96x3/p8', '96x3@80x128' (4x pixels, 4-pixel patches)."""
+    if spec in VIT_CONFIGS:
+        return VIT_CONFIGS[spec]
+    spec, _, hw = spec.partition("@")
+    size, _, patch = spec.partition("/p")
+    width, depth = map(int, size.split("x"))
+    heads = DEFAULT_VIT.heads if width % DEFAULT_VIT.heads == 0 else 1
+    image_hw = tuple(map(int, hw.split("x"))) if hw else DEFAULT_VIT.image_hw
+    return dataclasses.replace(DEFAULT_VIT, width=width, depth=depth, heads=heads, image_hw=image_hw,
+                               patch=int(patch) if patch else DEFAULT_VIT.patch)
+
+
+# ------------------------------------------------------------------------------------------------- builders
+def stage_point(stage: str, envs: int, resolution: str, world: int, args):
+    """(jitted fn, args_fn, env steps per call) for one env/resolution/world point of ``stage``."""
+    steps = scan_steps(envs, args.env_steps, args.min_steps, args.max_steps)
+    h, w = RESOLUTIONS[resolution]
+    make_kw = {}  # defaults left implicit: the default points are then the very programs of bench_stages.py
+    if world != BASE["world"]:
+        make_kw["world_size"] = world
+    if (h, w) != RESOLUTIONS["1x"]:
+        make_kw.update(image_height=h, image_width=w)
+    if stage == "grounding" and (h, w) != DEFAULT_VIT.image_hw:
+        hw = padded((h, w), DEFAULT_VIT.patch)
+        vit = dataclasses.replace(DEFAULT_VIT, image_hw=hw)
+        fn = grounding_rollout(envs, steps, vit_config=vit, pad_to=hw if hw != (h, w) else None, **make_kw)
+    else:
+        fn = BUILDERS[stage](envs, steps, **make_kw)
+    return fn, key_args, envs * steps
+
+
+def vit_point(vit: ViTConfig, batch: int):
+    """(jitted fn, args_fn, frames per call): the grounding forward alone on random frames, fresh weights."""
+    from copl_jax.grounding import clip
+    from copl_jax.grounding.confidence import denoise
+
+    from bench_stages import load_grounding
+
+    gparams = load_grounding(vit)
+    words = clip.target_embeddings(gparams, ["cow", "sheep", "pig", "chicken"])
+    rng = np.random.default_rng(0)
+    rgb = jnp.asarray(rng.integers(0, 256, (batch, *vit.image_hw, 3), dtype=np.uint8))
+    task_id = jnp.asarray(rng.integers(0, 4, (batch,)), jnp.int32)
+
+    @jax.jit
+    def forward(params, rgb, task_id):
+        image_emb, patch_emb = clip.encode_frames(params, rgb)
+        maps = jax.vmap(clip.task_confidence_maps, in_axes=(0, None, 0))(patch_emb, words, task_id)
+        return image_emb.sum() + maps.confidence.sum() + denoise(*maps).sum()
+
+    return forward, lambda i: (gparams, rgb, task_id), batch
+
+
+def vit_label(vit: ViTConfig) -> str:
+    name = next((k for k, v in VIT_CONFIGS.items() if v == vit), None)
+    grid = "x".join(map(str, vit.grid))
+    return (f"ViT {vit.image_hw[0]}x{vit.image_hw[1]}/p{vit.patch} width {vit.width} depth {vit.depth} "
+            f"({grid} grid{', ' + name if name else ''})")
+
+
+def groups(args) -> dict:
+    """factor -> {label: spec}; a spec is ('stage', envs, resolution, world) or ('vit', ViTConfig)."""
+    base = ("stage", BASE["envs"], BASE["resolution"], BASE["world"])
+    base_label = f"{args.stage} @ {BASE['envs']} envs, 1x 40x64, world 64 (default)"
+    out = {}
+    factors = args.factors.split(",")
+    if "envs" in factors:
+        g = {base_label: base}
+        for n in map(int, args.envs.split(",")):
+            if n != BASE["envs"]:
+                g[f"{args.stage} @ {n} envs"] = ("stage", n, "1x", BASE["world"])
+        out["envs"] = g
+    if "resolution" in factors:
+        g = {base_label: base}
+        for r in args.resolutions.split(","):
+            if r != "1x":
+                h, w = RESOLUTIONS[r]
+                note = ""
+                if args.stage == "grounding":
+                    ph, pw = padded((h, w), DEFAULT_VIT.patch)
+                    note = f", ViT p{DEFAULT_VIT.patch} on {ph}x{pw} ({ph // 4}x{pw // 4} grid)"
+                g[f"{args.stage} @ {r} {h}x{w}{note}"] = ("stage", BASE["envs"], r, BASE["world"])
+        out["resolution"] = g
+    if "world" in factors:
+        g = {base_label: base}
+        for s in map(int, args.world_sizes.split(",")):
+            if s != BASE["world"]:
+                g[f"{args.stage} @ world {s}x{s}"] = ("stage", BASE["envs"], "1x", s)
+        out["world"] = g
+    if "vit" in factors:
+        vits = [DEFAULT_VIT] + [parse_vit(s) for s in args.vits.split(",") if s]
+        g = {}
+        for v in vits:
+            g[vit_label(v) + (" (default)" if v == DEFAULT_VIT else "")] = ("vit", v)
+        out["vit"] = g
+    return out
+
+
+def build(spec, args):
+    if spec[0] == "vit":
+        return vit_point(spec[1], args.vit_batch)
+    return stage_point(args.stage, *spec[1:], args)
+
+
+def find_spec(label: str, args):
+    for g in groups(args).values():
+        if label in g:
+            return g[label]
+    raise KeyError(label)
+
+
+def child_args(args) -> list[str]:
+    return ["--stage", args.stage, "--factors", args.factors, "--envs", args.envs, "--resolutions", args.resolutions,
+            "--world-sizes", args.world_sizes, "--vits", args.vits, "--vit-batch", str(args.vit_batch), "--env-steps",
+            str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps", str(args.max_steps)]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--factors", default="envs,resolution,vit,world")
+    parser.add_argument("--stage", default="grounding", choices=("world", "render", "grounding"))
+    parser.add_argument("--envs", default="16,64,256,1024")
+    parser.add_argument("--resolutions", default="1x,2x,4x")
+    parser.add_argument("--world-sizes", default="48,64,128", help="columns along x and z (>= 36)")
+    parser.add_argument("--vits", default="64x2,128x3,96x6,192x3,96x3/p8,96x3@56x92,96x3@80x128,80x128/p8",
+                        help="extra ViTs: 'WIDTHxDEPTH[/pPATCH][@HxW]' (default 40x64/p4), or VIT_CONFIGS names")
+    parser.add_argument("--vit-batch", type=int, default=64)
+    parser.add_argument("--env-steps", type=int, default=2048)
+    parser.add_argument("--min-steps", type=int, default=4)
+    parser.add_argument("--max-steps", type=int, default=256)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--min-call-s", type=float, default=0.0)
+    parser.add_argument("--memory", choices=("xla", "rss"), default="xla")
+    parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+
+    if args.measure_one:
+        rss0 = max_rss_bytes()
+        fn, args_fn, _ = build(find_spec(args.measure_one, args), args)
+        print_child_result(child_measure(fn, args_fn, rss0))
+        return
+
+    built, results, first_compile = {}, {}, {}
+    for factor, g in groups(args).items():
+        fns = {}
+        for label, spec in g.items():
+            if spec not in built:  # the default point is built (traced) once and shared by the groups
+                built[spec] = build(spec, args)
+            fns[label] = built[spec]
+        rows = interleaved_compiled(fns, args.repeats, args.min_call_s)
+        for label, spec in g.items():  # a program shared with an earlier group: keep its first compile figures
+            if spec in first_compile:
+                rows[label].update(first_compile[spec], shared_with_earlier_group=True)
+            else:
+                first_compile[spec] = {k: rows[label][k] for k in ("lower_s", "compile_s", "cache_hit", "first_call_s")}
+        base = next(iter(rows.values()))["rate"]
+        for label, r in rows.items():
+            r["x_default"] = r["rate"] / base
+            if args.memory == "rss":
+                r["subprocess"] = memory_in_subprocess(__file__, label, child_args(args))
+        results[factor] = rows
+
+    mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
+    command = "python benchmarks/bench_scaling.py " + " ".join(
+        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "measure_one")
+    lines = ["# How cost grows", "", f"Machine: {machine()}. Command: `{command}`", "",
+             f"Median of {args.repeats} interleaved runs per group; each group is timed with its own default point."]
+    titles = {"envs": "Env count", "resolution": "Resolution", "world": "World size",
+              "vit": f"ViT width / depth (grounding forward alone, {args.vit_batch} frames a call, fresh weights)"}
+    for factor, rows in results.items():
+        unit = "frames/s" if factor == "vit" else "env steps/s"
+        per_what = "frame" if factor == "vit" else "call (loop bodies once)"
+        lines += ["", f"## {titles[factor]}", "", f"| configuration | {unit} | x default | runs | compile s "
+                  f"(trace+lower, XLA) | MFLOP per {per_what} | {mem_head} |",
+                  "|---|---|---|---|---|---|---|"]
+        for label, r in rows.items():
+            runs = ", ".join(f"{x:,.0f}" for x in r["runs"])
+            if args.memory == "rss":
+                sub = r.get("subprocess", {})
+                mem = sub.get("error") or (fmt_bytes(sub.get("max_rss_bytes")) + (
+                    f" ({fmt_bytes(sub['device_peak_bytes'])})" if sub.get("device_peak_bytes") else ""))
+            else:
+                mem = fmt_bytes((r["xla_memory"] or {}).get("total"))
+            per = r["units_per_call"] if factor == "vit" else 1
+            flops = f"{r['flops'] / per / 1e6:,.1f}" if r["flops"] else "n/a"
+            lines.append(f"| {label} | {r['rate']:,.0f} | {r['x_default']:.2f} | {runs} | {compile_note(r)} | "
+                         f"{flops} | {mem} |")
+    md = "\n".join(lines) + "\n"
+    print(md)
+    write_results("scaling", {"machine": machine(), "args": vars(args), "results": results}, md)
+
+
+if __name__ == "__main__":
+    main()

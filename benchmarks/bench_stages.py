@@ -1,0 +1,336 @@
+"""Stage throughput: env steps/s of each stage of the COPL loop at 1, 8, 64 and 256 envs, default resolution,
+next to Craftax-Classic-Symbolic and Craftax-Classic-Pixels (random policy, 64 envs) in the same interleaved run.
+
+    python benchmarks/bench_stages.py [--envs 1,8,64,256] [--env-steps 2048] [--repeats 3] [--memory xla]
+
+Stages (task set ``hunting``, random policy, auto-reset, everything in one jitted ``lax.scan`` of vmapped steps):
+  world      (a) the world step only (no rendering)
+  render     (b) + first-person RGB in every observation (consumed, so it cannot be optimised away); through
+             ``VoxelWorld.step``, which renders twice per step (stepped and reset frame), unless --render-once
+  grounding  (c) + the grounding forward on every frame: ``clip.encode_frames`` (ViT + MaskCLIP readout + temporal
+             model), ``task_confidence_maps`` for the env's task target, ``confidence.denoise``; shipped weights,
+             target embeddings computed once outside the step
+  rollout    (d) + focal reward and policy forward: the full rollout          } hooks, from ``copl_jax.train``
+  train      (e) the full training program (rollout + PPO update)            } when it exists (see ``HOOKS``)
+  grounding-chunkN  experiment, not in the default list: (c) with the forward as ``lax.map`` over N-env slices
+
+Each timed call runs about ``--env-steps`` env steps (scan length ``env_steps // envs``, clamped to
+[--min-steps, --max-steps]). Reported per configuration: median env steps/s over ``--repeats`` interleaved runs,
+the ratio to both Craftax baselines, trace+lower and XLA compile seconds, the first call (compile + first run), and
+peak memory: ``--memory xla`` (default, cheap) is XLA's buffer assignment of the compiled program (arguments +
+outputs + temporaries: the device memory the executable needs, not the process's footprint); ``--memory rss``
+also runs every configuration once in a fresh subprocess and reports its peak RSS (and the device allocator's
+peak on GPU): the honest "within 8 GB" figure, at the price of compiling everything twice.
+Writes benchmarks/results/stages.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import importlib
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+if "rss" in sys.argv or "--measure-one" in sys.argv:
+    # peak-memory children beside a parent: on a GPU neither may grab 75% of the device up front
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from common import (child_measure, compile_note, craftax_rollout, fmt_bytes, interleaved_compiled,  # noqa: E402
+                    key_args, machine, max_rss_bytes, memory_in_subprocess, print_child_result, random_rollout,
+                    uniform_multidiscrete, write_results)
+from copl_jax.world import ACTION_DIMS, make  # noqa: E402
+
+TASK = "hunting"
+CRAFTAX_ENVS = 64
+BASE_STAGES = ("world", "render", "grounding")
+HOOK_STAGES = ("rollout", "train")
+CRAFTAX = {"Craftax-Classic-Symbolic": ("Craftax-Classic-Symbolic-v1", False),
+           "Craftax-Classic-Pixels": ("Craftax-Classic-Pixels-v1", True)}
+
+
+# ------------------------------------------------------------------------------------------------- stages (a)-(c)
+def render_once(env):
+    """A drop-in for ``env`` whose ``step`` renders once: world step without rendering, auto-reset select, then
+    render the observation each env shows next (as copl_jax.train's rollout does). ``VoxelWorld.step`` renders the
+    stepped frame and the reset frame and selects; ``final_observation`` here carries no RGB."""
+
+    class RenderOnce:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def reset(self, key, params):
+            return self.inner.reset(key, params)
+
+        def step(self, key, state, action, params):
+            k_step, k_reset = jax.random.split(key)
+            obs_step, state_step, reward, terminated, truncated, info = self.inner.step_env(
+                k_step, state, action, params.replace(render=False))
+            done = terminated | truncated
+            reset = self.inner.reset_state(k_reset, params)
+            state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset, state_step)
+            return (self.inner.observe(state, params), state, reward, terminated, truncated,
+                    dict(info, final_observation=obs_step))
+
+    return RenderOnce(env)
+
+
+RENDER_ONCE = [False]  # set by --render-once: stages (b) and (c) step through ``render_once(env)``
+
+
+def _make(task, **make_kw):
+    env, params = make(task, **make_kw)
+    return (render_once(env) if RENDER_ONCE[0] and params.render else env), params
+
+
+def world_rollout(num_envs: int, num_steps: int, task: str = TASK, **make_kw):
+    """(a) jitted (key) -> scalar: the world step alone, random policy, auto-reset."""
+    env, params = make(task, **make_kw)
+    return random_rollout(env, params, num_envs, num_steps, uniform_multidiscrete(ACTION_DIMS))
+
+
+def render_rollout(num_envs: int, num_steps: int, task: str = TASK, **make_kw):
+    """(b) jitted (key) -> scalar: world step with first-person RGB in every observation, observations consumed."""
+    env, params = _make(task, render=True, **make_kw)
+    return random_rollout(env, params, num_envs, num_steps, uniform_multidiscrete(ACTION_DIMS), consume_obs=True)
+
+
+def load_grounding(vit_config=None, seed: int = 0):
+    """The shipped grounding weights, or (``vit_config`` given) fresh weights with that image tower: speed only."""
+    from copl_jax.grounding import clip
+    from copl_jax.grounding.pretrained import load_pretrained
+
+    if vit_config is None:
+        return load_pretrained()
+    return clip.init_grounding(jax.random.PRNGKey(seed), clip.GroundingConfig(image=vit_config))
+
+
+def grounding_step_fn(gparams, words):
+    """(rgb uint8[B, H, W, 3], task_id int[B]) -> scalar that consumes the image embedding, the raw confidence map
+    and the denoised (reward) map of every env: what the rollout computes from each frame before the policy."""
+    from copl_jax.grounding import clip
+    from copl_jax.grounding.confidence import denoise
+
+    def ground(rgb, task_id):
+        image_emb, patch_emb = clip.encode_frames(gparams, rgb)
+        maps = jax.vmap(clip.task_confidence_maps, in_axes=(0, None, 0))(patch_emb, words, task_id)
+        reward_map = denoise(*maps)
+        return image_emb.sum() + maps.confidence.sum() + reward_map.sum()
+
+    return ground
+
+
+def grounding_rollout(num_envs: int, num_steps: int, task: str = TASK, gparams=None, vit_config=None,
+                      pad_to=None, chunk: int = 0, **make_kw):
+    """(c) jitted (key) -> scalar: world + render + grounding forward on every frame.
+
+    ``gparams`` defaults to the shipped weights (or fresh ones for ``vit_config``); ``pad_to`` (H, W) zero-pads
+    the rendered frame at the bottom/right for a ViT whose input size the render size does not divide; ``chunk``
+    > 0 runs the forward as ``lax.map`` over slices of ``chunk`` envs (an experiment: stage "grounding-chunkN")."""
+    from copl_jax.grounding import clip
+
+    env, params = _make(task, render=True, **make_kw)
+    if gparams is None:
+        gparams = load_grounding(vit_config)
+    # the text side, once per task set, outside the step
+    words = clip.target_embeddings(gparams, [instruction.target_word for instruction in env.instructions])
+    ground = grounding_step_fn(gparams, words)
+    sample = uniform_multidiscrete(ACTION_DIMS)
+
+    def run(key):
+        keys = jax.random.split(key, num_envs)
+        _, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+
+        def body(state, k):
+            k_act, k_step = jax.random.split(k)
+            obs, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                jax.random.split(k_step, num_envs), state, sample(jax.random.split(k_act, num_envs)), params)
+            rgb = obs.rgb
+            task_id = obs.task_id
+            if pad_to is not None:
+                h, w = rgb.shape[-3:-1]
+                rgb = jnp.pad(rgb, ((0, 0), (0, pad_to[0] - h), (0, pad_to[1] - w), (0, 0)))
+            if chunk and num_envs > chunk and num_envs % chunk == 0:
+                xs = (rgb.reshape(num_envs // chunk, chunk, *rgb.shape[1:]),
+                      task_id.reshape(num_envs // chunk, chunk))
+                return state, reward.sum() + jax.lax.map(lambda x: ground(*x), xs).sum()
+            return state, reward.sum() + ground(rgb, task_id)
+
+        state, totals = jax.lax.scan(body, state, jax.random.split(key, num_steps))
+        return totals.sum()
+
+    return jax.jit(run)
+
+
+# ------------------------------------------------------------------------------------------------- hooks (d), (e)
+# The trainer's author fills these in once ``copl_jax.train`` exists. Contract of a hook:
+#     hook(num_envs: int, num_steps: int) -> (jitted fn, args_fn, env_steps_per_call)
+# where ``fn(*args_fn(i))`` runs the stage for about ``num_envs * num_steps`` env steps and returns any array
+# (it is block_until_ready'd); ``args_fn(i)`` gives the arguments of call i (e.g. ``common.key_args``: a fresh
+# PRNG key; or a train state and a key), and ``env_steps_per_call`` is the exact count (for "train": rollout
+# length x envs x updates per call). Return None to skip (e.g. env count unsupported). Keep the setup (params,
+# optimiser state, target embeddings) outside fn, as the trainer does. ``fn`` is compiled ahead of time with
+# ``fn.lower(*args_fn(0)).compile()``, so it must be a ``jax.jit`` function. First-call time is the
+# "command to first update" figure only for "train".
+
+TRAIN_IMPORT_ERROR: list[str] = []
+
+
+def _train_module():
+    """``copl_jax.train`` if it imports (None otherwise, the reason kept in TRAIN_IMPORT_ERROR for the table: a
+    trainer that is missing or half-edited must not stop stages (a)-(c))."""
+    try:
+        return importlib.import_module("copl_jax.train")
+    except Exception as e:  # noqa: BLE001
+        if not TRAIN_IMPORT_ERROR:
+            TRAIN_IMPORT_ERROR.append(f"{type(e).__name__}: {e}")
+        return None
+
+
+def rollout_hook(num_envs: int, num_steps: int):
+    """(d) world + render + grounding + focal reward + policy forward (PPO-GRU acting), no update."""
+    train = _train_module()
+    if train is None or not hasattr(train, "bench_rollout"):
+        return None
+    # TODO(trainer): expose ``copl_jax.train.bench_rollout(num_envs, num_steps) -> (fn, args_fn, env_steps)``
+    # with the default config (hunting task set, shipped grounding weights, focal reward, policy forward).
+    return train.bench_rollout(num_envs, num_steps)
+
+
+def train_hook(num_envs: int, num_steps: int):
+    """(e) the full training program: ``num_steps`` is the rollout length; one call = one or more PPO updates."""
+    train = _train_module()
+    if train is None or not hasattr(train, "bench_train"):
+        return None
+    # TODO(trainer): expose ``copl_jax.train.bench_train(num_envs, rollout_len) -> (fn, args_fn, env_steps)``:
+    # fn = the jitted update (rollout scan + GAE + PPO epochs), args = (train state, key), env_steps = the env
+    # steps it consumes.
+    return train.bench_train(num_envs, num_steps)
+
+
+HOOKS = {"rollout": rollout_hook, "train": train_hook}
+BUILDERS = {"world": world_rollout, "render": render_rollout, "grounding": grounding_rollout}
+
+
+def scan_steps(num_envs: int, env_steps: int, lo: int, hi: int) -> int:
+    return int(min(hi, max(lo, env_steps // num_envs)))
+
+
+def build(label: str, args):
+    """label -> (jitted fn, args_fn, env steps per call), or None (a hook with nothing behind it)."""
+    if label in CRAFTAX:
+        name, pixels = CRAFTAX[label]
+        steps = scan_steps(CRAFTAX_ENVS, args.env_steps, args.min_steps, args.max_steps)
+        return craftax_rollout(CRAFTAX_ENVS, steps, name, consume_obs=pixels), key_args, CRAFTAX_ENVS * steps
+    stage, envs = label.split(" @ ")
+    envs = int(envs.split()[0])
+    steps = scan_steps(envs, args.env_steps, args.min_steps, args.max_steps)
+    if stage in HOOKS:
+        return HOOKS[stage](envs, steps)
+    if stage.startswith("grounding-chunk"):
+        return grounding_rollout(envs, steps, chunk=int(stage[len("grounding-chunk"):])), key_args, envs * steps
+    return BUILDERS[stage](envs, steps), key_args, envs * steps
+
+
+def labels(args) -> list[str]:
+    out = [f"{stage} @ {n} envs" for stage in args.stages.split(",") for n in map(int, args.envs.split(","))]
+    if not args.no_craftax:
+        out += list(CRAFTAX)
+    return out
+
+
+def child_args(args) -> list[str]:
+    return ["--env-steps", str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps",
+            str(args.max_steps)] + (["--render-once"] if args.render_once else [])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", default="1,8,64,256", help="env counts, comma-separated")
+    parser.add_argument("--stages", default=",".join(BASE_STAGES + HOOK_STAGES),
+                        help="world,render,grounding,rollout,train (hooks without copl_jax.train are skipped); "
+                             "grounding-chunkN: (c) with the forward as lax.map over N-env slices (experiment)")
+    parser.add_argument("--env-steps", type=int, default=2048, help="env steps per timed call (about)")
+    parser.add_argument("--min-steps", type=int, default=4, help="shortest scan per call")
+    parser.add_argument("--max-steps", type=int, default=256, help="longest scan per call")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--min-call-s", type=float, default=0.0,
+                        help="repeat a call within one timed run until it lasts this long (fast accelerators)")
+    parser.add_argument("--memory", choices=("xla", "rss"), default="xla",
+                        help="xla: compiled memory analysis; rss: also a fresh subprocess per configuration")
+    parser.add_argument("--no-craftax", action="store_true")
+    parser.add_argument("--render-once", action="store_true",
+                        help="stages (b), (c): render once per step after the auto-reset select (as the trainer "
+                             "does) instead of VoxelWorld.step's two renders")
+    parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    RENDER_ONCE[0] = args.render_once
+
+    if args.measure_one:  # child of --memory rss
+        rss0 = max_rss_bytes()
+        built = build(args.measure_one, args)
+        if built is None:
+            print_child_result({"error": "stage not available"})
+            return
+        fn, args_fn, _ = built
+        print_child_result(child_measure(fn, args_fn, rss0))
+        return
+
+    fns, skipped = {}, []
+    for label in labels(args):
+        built = build(label, args)
+        if built is None:
+            skipped.append(label)
+        else:
+            fns[label] = built
+    rows = interleaved_compiled(fns, args.repeats, args.min_call_s)
+    if args.memory == "rss":
+        for label in fns:
+            rows[label]["subprocess"] = memory_in_subprocess(__file__, label, child_args(args))
+
+    sym = rows.get("Craftax-Classic-Symbolic", {}).get("rate")
+    pix = rows.get("Craftax-Classic-Pixels", {}).get("rate")
+    for r in rows.values():
+        r["x_symbolic"] = r["rate"] / sym if sym else None
+        r["x_pixels"] = r["rate"] / pix if pix else None
+
+    command = (f"python benchmarks/bench_stages.py --envs {args.envs} --stages {args.stages} --env-steps "
+               f"{args.env_steps} --repeats {args.repeats} --memory {args.memory}"
+               + (" --render-once" if args.render_once else ""))
+    mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
+    lines = [
+        f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",
+        f"Machine: {machine()}. Command: `{command}`", "",
+        f"Median of {args.repeats} interleaved runs; Craftax baselines at {CRAFTAX_ENVS} envs in the same run.", "",
+        f"| stage @ envs | env steps/s | x Craftax-Pixels | x Craftax-Symbolic | runs | compile s (trace+lower, XLA) "
+        f"| first call s | {mem_head} |",
+        "|---|---|---|---|---|---|---|---|"]
+    for label, r in rows.items():
+        runs = ", ".join(f"{x:,.0f}" for x in r["runs"])
+        xp = f"{r['x_pixels']:.2f}" if r["x_pixels"] is not None else "n/a"
+        xs = f"{r['x_symbolic']:.2f}" if r["x_symbolic"] is not None else "n/a"
+        if args.memory == "rss":
+            sub = r.get("subprocess", {})
+            mem = sub.get("error") or (fmt_bytes(sub.get("max_rss_bytes")) + (
+                f" ({fmt_bytes(sub['device_peak_bytes'])})" if sub.get("device_peak_bytes") else ""))
+        else:
+            mem = fmt_bytes((r["xla_memory"] or {}).get("total"))
+        lines.append(f"| {label} | {r['rate']:,.0f} | {xp} | {xs} | {runs} | {compile_note(r)} | "
+                     f"{r['first_call_s']:.1f} | {mem} |")
+    if skipped:
+        why = f" (import failed: {TRAIN_IMPORT_ERROR[0]})" if TRAIN_IMPORT_ERROR else ""
+        lines += ["", f"Not available yet (hooks waiting for `copl_jax.train.bench_rollout` / `bench_train`{why}): "
+                  + ", ".join(skipped)]
+    lines += ["", "Goals (issue 6): the full training program >= 1.0x Craftax-Classic-Pixels; <= 60 s to the first "
+              "update; 256 envs within 8 GB.", ""]
+    md = "\n".join(lines)
+    print(md)
+    write_results("stages", {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped}, md)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,174 @@
+"""Run every benchmark script with settings sized to finish in under 15 minutes on the project's 2-core machine,
+and collect their Markdown into benchmarks/results/summary.md under the machine line.
+
+    python benchmarks/run_all.py                  # the suite (SUITE below), results in benchmarks/results/
+    python benchmarks/run_all.py --quick          # smoke test: tiny settings, results in /tmp/copl_bench_quick/
+    python benchmarks/run_all.py --only stages,roofline --results /tmp/r
+
+Each script runs in its own process, one after the other (timings never overlap), with its log in
+``results/logs/``. The scripts share one fresh persistent XLA compilation cache for the run (``--no-cache`` turns
+it off): bench_stages.py runs first and compiles everything cold, so its compile times are honest; programs that
+later scripts share with it (Craftax at 64 envs, the world and world + render at 64 envs, 1x) are then cache hits,
+marked "(cached)" in the tables of the scripts that report compile times apart. Nothing here is CPU-specific: on a
+GPU the same command runs the same suite (GPU memory preallocation is switched off so that peak-memory figures
+mean something and a child can measure memory beside its parent).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+# name -> (script, arguments for the suite, arguments for --quick, result file stem). The order matters: bench_stages
+# first (cold compiles), and scan lengths at 64 envs aligned (16 steps) so later scripts reuse its programs.
+SUITE = {
+    "stages": ("bench_stages.py", ["--envs", "1,8,64,256", "--env-steps", "1024", "--repeats", "3"],
+               ["--envs", "2,8", "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "stages"),
+    "roofline": ("bench_roofline.py", ["--repeats", "5", "--calls", "4"],
+                 ["--repeats", "1", "--calls", "1", "--matmul", "512", "--matmul-calls", "1", "--batch", "8",
+                  "--big-batch", "0"], "roofline"),
+    "world": ("bench_world.py", ["--envs", "64", "--steps", "16", "--repeats", "3"],
+              ["--envs", "64", "--steps", "2", "--repeats", "1", "--tasks", "hunting"], "world"),
+    "world_render": ("bench_world_render.py", ["--envs", "64", "--steps", "16", "--repeats", "3"],
+                     ["--envs", "64", "--steps", "2", "--repeats", "1"], "world_render"),
+    "render": ("bench_render.py", ["--envs", "64", "--frames", "8", "--repeats", "3", "--no-craftax"],
+               ["--envs", "4", "--frames", "1", "--repeats", "1", "--no-craftax"], "render"),
+    "scaling": ("bench_scaling.py", ["--factors", "envs,resolution,vit,world", "--stage", "render", "--envs",
+                                     "64,256,1024", "--resolutions", "1x,2x,4x", "--world-sizes", "64,128",
+                                     "--vits", "64x2,128x3,96x6,96x3/p8,96x3@56x92,96x3@80x128,80x128/p8",
+                                     "--env-steps", "1024", "--repeats", "3"],
+                ["--factors", "envs,vit", "--stage", "world", "--envs", "8,16", "--vits", "64x2", "--vit-batch", "4",
+                 "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "scaling"),
+}
+
+
+def machine_line(env) -> str:
+    """common.machine() from a child, so this process never initialises a backend (on a GPU it would hold the
+    device's memory while the benchmarks run)."""
+    code = f"import sys; sys.path.insert(0, {str(HERE)!r}); import common; print(common.machine())"
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+        return proc.stdout.strip().splitlines()[-1]
+    except Exception as e:  # noqa: BLE001
+        return f"unknown ({e})"
+
+
+def headline(results: Path) -> list[str]:
+    """A few figures from the scripts' JSON: the README's summary table."""
+    lines = []
+    stages = results / "stages.json"
+    if stages.exists():
+        data = json.loads(stages.read_text())
+        rows = data["results"]
+        envs = data["args"]["envs"].split(",")
+        names = [s for s in data["args"]["stages"].split(",") if any(k.startswith(s + " @") for k in rows)]
+        lines += ["| stage | " + " | ".join(f"{n} envs" for n in envs)
+                  + " | x Craftax-Pixels @ 64 | first call s @ 64 |",
+                  "|---|" + "---|" * (len(envs) + 2)]
+        for s in names:
+            cells = [f"{rows[f'{s} @ {n} envs']['rate']:,.0f}" if f"{s} @ {n} envs" in rows else "-" for n in envs]
+            r64 = rows.get(f"{s} @ 64 envs")
+            xp = f"{r64['x_pixels']:.2f}" if r64 and r64.get("x_pixels") else "-"
+            fc = f"{r64['first_call_s']:.0f}" if r64 else "-"
+            lines.append(f"| {s} | " + " | ".join(cells) + f" | {xp} | {fc} |")
+        for c in ("Craftax-Classic-Symbolic", "Craftax-Classic-Pixels"):
+            if c in rows:
+                lines.append(f"| {c} (64 envs) | " + " | ".join("-" for _ in envs) +
+                             f" | {rows[c]['x_pixels']:.2f} | {rows[c]['first_call_s']:.0f} |")
+        if data.get("skipped"):
+            lines += ["", "Not measured yet (need `copl_jax.train`): " + ", ".join(data["skipped"])]
+    roof = results / "roofline.json"
+    if roof.exists():
+        data = json.loads(roof.read_text())
+        g = next(iter(data["grounding"].values()))
+        lines += ["", f"Roofline: fp32 matmul peak {data['peak_fp32_flops'] / 1e9:,.0f} GFLOP/s; grounding forward "
+                  f"{g['flops_per_frame'] / 1e6:,.0f} MFLOP/frame at {g['wall_rate']:,.0f} frames/s = "
+                  f"**{g['fraction_of_peak']:.0%} of peak** (goal >= 35%)."]
+    return lines
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny settings, to check the scripts run")
+    parser.add_argument("--results", default=None, help="result folder (default benchmarks/results, or "
+                                                        "/tmp/copl_bench_quick with --quick)")
+    parser.add_argument("--only", default=None, help=f"comma-separated subset of {','.join(SUITE)}")
+    parser.add_argument("--skip", default="", help="comma-separated scripts to leave out")
+    parser.add_argument("--no-cache", action="store_true", help="no shared persistent compilation cache")
+    parser.add_argument("--timeout-min", type=float, default=30.0, help="per script")
+    args = parser.parse_args()
+
+    results = Path(args.results or ("/tmp/copl_bench_quick" if args.quick else HERE / "results")).resolve()
+    (results / "logs").mkdir(parents=True, exist_ok=True)
+    names = args.only.split(",") if args.only else list(SUITE)
+    names = [n for n in names if n not in args.skip.split(",")]
+    unknown = sorted(set(names) - set(SUITE))
+    if unknown:
+        parser.error(f"unknown script(s) {unknown}; accepted: {', '.join(SUITE)}")
+
+    env = dict(os.environ, COPL_BENCH_RESULTS=str(results), PYTHONUNBUFFERED="1")
+    env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    cache = None
+    if not args.no_cache:
+        cache = tempfile.mkdtemp(prefix="copl_bench_xla_cache_")
+        env.update(JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1",
+                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    started = datetime.datetime.now(datetime.timezone.utc)
+    t_all = time.perf_counter()
+    machine = machine_line(env)
+    print(f"Machine: {machine}", flush=True)
+    status = {}
+    try:
+        for name in names:
+            script, full, quick, _ = SUITE[name]
+            cmd = [sys.executable, str(HERE / script), *(quick if args.quick else full)]
+            print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
+            t0 = time.perf_counter()
+            with open(results / "logs" / f"{name}.log", "w") as log:
+                try:
+                    rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                        timeout=args.timeout_min * 60).returncode
+                except subprocess.TimeoutExpired:
+                    rc = "timeout"
+            status[name] = (rc, time.perf_counter() - t0, " ".join(["python", f"benchmarks/{script}", *cmd[2:]]))
+            print(f"   {'ok' if rc == 0 else f'FAILED ({rc})'} in {status[name][1]:.0f} s "
+                  f"(log: {results / 'logs' / f'{name}.log'})", flush=True)
+    finally:
+        if cache:
+            shutil.rmtree(cache, ignore_errors=True)
+    total = time.perf_counter() - t_all
+
+    lines = ["# Benchmark summary", "", f"Machine: {machine}.", "",
+             f"`python benchmarks/run_all.py{' --quick' if args.quick else ''}` started {started:%Y-%m-%d %H:%M} UTC, "
+             f"took {total / 60:.1f} min (goal: under 15 min on the 2-core machine).", ""]
+    lines += headline(results)
+    lines += ["", "| script | status | seconds | command |", "|---|---|---|---|"]
+    for name, (rc, secs, cmd) in status.items():
+        lines.append(f"| {name} | {'ok' if rc == 0 else f'failed ({rc})'} | {secs:.0f} | `{cmd}` |")
+    for name in status:
+        md = results / f"{SUITE[name][3]}.md"
+        lines += ["", "---", "", f"## {SUITE[name][0]}", ""]
+        if status[name][0] == 0 and md.exists():
+            body = md.read_text().strip().splitlines()
+            # the scripts' own "# Title" becomes a sub-heading here
+            lines += [("#" + ln) if ln.startswith("#") else ln for ln in body]
+        else:
+            log = (results / "logs" / f"{name}.log").read_text().strip().splitlines()
+            lines += ["Failed; last lines of its log:", "", "```", *log[-15:], "```"]
+    (results / "summary.md").write_text("\n".join(lines) + "\n")
+    print(f"\nWrote {results / 'summary.md'} ({total / 60:.1f} min)")
+    sys.exit(0 if all(rc == 0 for rc, _, _ in status.values()) else 1)
+
+
+if __name__ == "__main__":
+    main()

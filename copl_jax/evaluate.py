@@ -1,0 +1,154 @@
+"""Evaluate a trained run: success rate and precision per instruction, mean and std over seeds.
+
+    python -m copl_jax.evaluate run=runs/hunting-copl-focal env=hunting_unseen episodes=100
+
+Arguments (``key=value``): run (the run directory), env (a task set; default: the one it trained on), episodes
+(per instruction and seed), greedy (true: the most probable action; default false: sample, as in training),
+world_seed (terrain pool; default the run's), out (file stem; default RUN/eval_ENV). Writes OUT.md and OUT.csv.
+
+Precision follows the paper: for a kill task, kills of the target over kills of any animal; for an item task,
+successes over successes plus failures (a wrong item of the domain).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from copl_jax.world.cli import parse_key_values
+from copl_jax.world.env import single_instruction
+from copl_jax.world.tasks import TASKS
+
+DEFAULTS = {"run": "", "env": "", "episodes": "100", "greedy": "false", "world_seed": "", "out": ""}
+
+
+def check_transfer(method: str, trained_env: str, eval_env: str) -> None:
+    """A one-hot (or task-free) agent knows only the tasks it trained on."""
+    if eval_env not in TASKS:
+        raise ValueError(f"unknown env {eval_env!r}; accepted: {', '.join(TASKS)}")
+    if method in ("onehot", "single") and eval_env != trained_env:
+        raise ValueError(f"method={method} cannot be evaluated on env={eval_env}: its task representation only "
+                         f"knows the tasks of env={trained_env}; accepted: env={trained_env} (or train with "
+                         f"method=copl, lcrl_t or lcrl_i)")
+
+
+def outcome_program(trainer, num_envs: int, steps: int, greedy: bool):
+    """A jitted (agent params, key, env params, grounder) -> the first episode of each of ``num_envs`` envs as
+    (success, kills, failure, length) int arrays. Env params and grounder are arguments, so every instruction of a
+    task set (same shapes) reuses one compiled program."""
+
+    def run(params, key, env_params, grounder):
+        stepper = trainer.make_stepper(env_params, grounder)
+        stepper.greedy = greedy
+        k_reset, k_run = jax.random.split(key)
+        carry = stepper.reset(k_reset, num_envs, stagger=False)
+        zeros = jnp.zeros(num_envs, jnp.int32)
+
+        def body(state, k):
+            carry, finished, success, kills, failure, length = state
+            carry, _, stats, _, _ = stepper.step(params, carry, k, None)
+            live = ~finished
+            success = success + (live & stats.done & stats.success)
+            failure = failure + (live & stats.done & stats.failure)
+            kills = kills + live * stats.kills
+            length = length + live
+            return (carry, finished | stats.done, success, kills, failure, length), None
+
+        init = (carry, jnp.zeros(num_envs, bool), zeros, zeros, zeros, zeros)
+        (_, _, success, kills, failure, length), _ = jax.lax.scan(body, init, jax.random.split(k_run, steps))
+        return success, kills, failure, length
+
+    return jax.jit(run)
+
+
+def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False, world_seed: int | None = None):
+    """Per instruction: success and precision of every seed. Returns (rows, config)."""
+    from copl_jax.train.program import Trainer
+    from copl_jax.train.rollout import make_grounder
+    from copl_jax.train.run import load_run
+
+    cfg, params, update = load_run(run)
+    env = env or cfg.env
+    check_transfer(cfg.method, cfg.env, env)
+    world = cfg.world if world_seed is None else dataclasses.replace(cfg.world, seed=world_seed)
+    num_envs = min(episodes, 50)
+    rounds = -(-episodes // num_envs)
+    eval_cfg = dataclasses.replace(cfg, env=env, world=world, seeds=1, ppo=dataclasses.replace(
+        cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length), final_slots=1)
+    trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
+    seeds = jax.tree.leaves(params)[0].shape[0]
+    rows = []
+    program = outcome_program(trainer, num_envs, max(i.max_steps for i in trainer.env.instructions), greedy)
+    for t, ins in enumerate(trainer.env.instructions):
+        grounder = make_grounder(trainer.grounder.params, (ins,), trainer.grid, cfg.kernel_sigma,
+                                 oracle=cfg.grounding == "oracle")
+        env_params = single_instruction(trainer.env_params, t)
+        for s in range(seeds):
+            seed_params = jax.tree.map(lambda x: jnp.asarray(x[s]), params)
+            outs = [program(seed_params, jax.random.PRNGKey(1000 * s + r), env_params, grounder)
+                    for r in range(rounds)]
+            success, kills, failure, length = (np.concatenate([np.asarray(o[i]) for o in outs])[:episodes]
+                                               for i in range(4))
+            if ins.kill:
+                precision = success.sum() / kills.sum() if kills.sum() else float("nan")
+            else:
+                decided = success.sum() + failure.sum()
+                precision = success.sum() / decided if decided else float("nan")
+            rows.append({"instruction": ins.text, "seed": cfg.seed + s, "episodes": len(success),
+                         "success": float(success.mean()), "precision": float(precision),
+                         "mean_length": float(length.mean())})
+    return rows, cfg, update
+
+
+def summary_markdown(rows: list[dict], cfg, env: str, update: int, command: str) -> str:
+    lines = [f"# Evaluation of `{cfg.out_dir}` on `{env}`", "",
+             f"Trained: env={cfg.env}, method={cfg.method}, reward={cfg.reward}, grounding={cfg.grounding}, "
+             f"{update} updates ({update * cfg.steps_per_update:,} env steps per seed). Command: `{command}`", "",
+             "| instruction | success (mean ± std over seeds) | precision | seeds | episodes per seed |",
+             "|---|---|---|---|---|"]
+    by_ins: dict[str, list[dict]] = {}
+    for r in rows:
+        by_ins.setdefault(r["instruction"], []).append(r)
+    means = []
+    for ins, rs in by_ins.items():
+        s = np.array([r["success"] for r in rs]) * 100
+        p = np.array([r["precision"] for r in rs]) * 100
+        means.append((s.mean(), np.nanmean(p) if np.isfinite(p).any() else np.nan))
+        lines.append(f"| {ins} | {s.mean():.1f} ± {s.std():.1f} % | "
+                     + (f"{np.nanmean(p):.1f} ± {np.nanstd(p):.1f} %" if np.isfinite(p).any() else "n/a (no kills)")
+                     + f" | {len(rs)} | {rs[0]['episodes']} |")
+    precisions = [m[1] for m in means if np.isfinite(m[1])]
+    lines.append(f"| *average* | {np.mean([m[0] for m in means]):.1f} % | "
+                 + (f"{np.mean(precisions):.1f} %" if precisions else "n/a") + " | | |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str]) -> None:
+    args = parse_key_values(argv, DEFAULTS)
+    if not args["run"]:
+        raise SystemExit("run=DIR is required (a directory made by python -m copl_jax.train)")
+    try:
+        rows, cfg, update = evaluate(args["run"], args["env"], int(args["episodes"]),
+                                     args["greedy"].lower() in ("1", "true", "yes"),
+                                     int(args["world_seed"]) if args["world_seed"] else None)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"error: {e}") from None
+    env = args["env"] or cfg.env
+    out = Path(args["out"] or Path(args["run"]) / f"eval_{env}")
+    command = "python -m copl_jax.evaluate " + " ".join(argv)
+    out.with_suffix(".md").write_text(summary_markdown(rows, cfg, env, update, command))
+    with open(out.with_suffix(".csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        w.writerows(rows)
+    print(out.with_suffix(".md").read_text())
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,107 @@
+"""A GIF of a trained agent: the frame it sees, beside the confidence map of its target and the reward's map.
+
+    python -m copl_jax.show_agent run=runs/hunt_cow-copl-focal [env=hunt_cow] [seed=0] [instruction=0] [out=...]
+
+``key=value`` arguments: run, env (default: the run's), instruction (index in the task set), seed (which trained
+seed's weights; default the first), episode_seed, greedy, scale, out (default RUN/agent_ENV_I.gif).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from PIL import Image, ImageDraw
+
+from copl_jax.world.cli import parse_key_values
+from copl_jax.world.env import single_instruction
+from copl_jax.world.tasks import TASKS
+
+DEFAULTS = {"run": "", "env": "", "instruction": "0", "seed": "0", "episode_seed": "0", "greedy": "false",
+            "scale": "4", "out": ""}
+
+
+def heat(m: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    """A [Hp, Wp] map in [0, 1] as an RGB image of size ``hw`` (black -> yellow)."""
+    m = np.clip(m, 0.0, 1.0)
+    rgb = np.stack([m, m ** 0.5 * 0.9, m * 0.1], -1)
+    img = Image.fromarray((rgb * 255).astype(np.uint8)).resize((hw[1], hw[0]), Image.NEAREST)
+    return np.asarray(img)
+
+
+def agent_episode(run: str, env: str, instruction: int, seed_index: int, episode_seed: int, greedy: bool):
+    """(rgb [T, H, W, 3], raw maps [T, Hp, Wp], reward maps, instruction text, success) of one episode."""
+    from copl_jax.evaluate import check_transfer
+    from copl_jax.train.program import Trainer
+    from copl_jax.train.rollout import ground, make_grounder
+    from copl_jax.train.run import load_run
+
+    cfg, params, _ = load_run(run)
+    env = env or cfg.env
+    check_transfer(cfg.method, cfg.env, env)
+    if not 0 <= instruction < len(TASKS[env]):
+        raise ValueError(f"instruction={instruction}; accepted: 0..{len(TASKS[env]) - 1} for env={env}")
+    eval_cfg = dataclasses.replace(cfg, env=env, seeds=1, final_slots=1, ppo=dataclasses.replace(
+        cfg.ppo, num_envs=1, minibatches=1, num_steps=cfg.ppo.chunk_length))
+    trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
+    ins = trainer.env.instructions[instruction]
+    grounder = make_grounder(trainer.grounder.params, (ins,), trainer.grid, cfg.kernel_sigma,
+                             oracle=cfg.grounding == "oracle")
+    stepper = trainer.make_stepper(single_instruction(trainer.env_params, instruction), grounder)
+    stepper.greedy = greedy
+    seed_params = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), params)
+
+    def run_episode(key):
+        k_reset, k_run = jax.random.split(key)
+        carry = stepper.reset(k_reset, 1, stagger=False)
+
+        def body(state, k):
+            carry, finished = state
+            rgb, seg = stepper.frames(carry.env_state)
+            view = ground(grounder, rgb, seg, carry.env_state.task_id)
+            carry, _, stats, _, _ = stepper.step(seed_params, carry, k, None)
+            return (carry, finished | stats.done), (rgb[0], view.raw_map[0], view.reward_map[0], finished[0],
+                                                   stats.success[0])
+
+        _, out = jax.lax.scan(body, (carry, jnp.zeros(1, bool)), jax.random.split(k_run, int(ins.max_steps)))
+        return out
+
+    rgb, raw, reward_map, finished, success = map(np.asarray, jax.jit(run_episode)(jax.random.PRNGKey(episode_seed)))
+    keep = ~finished
+    return rgb[keep], raw[keep], reward_map[keep], ins.text, bool(success[keep].any())
+
+
+def compose(rgb, raw, reward_map, text: str, step: int, scale: int) -> Image.Image:
+    h, w = rgb.shape[0] * scale, rgb.shape[1] * scale
+    frame = np.asarray(Image.fromarray(rgb).resize((w, h), Image.NEAREST))
+    gap = np.full((h, 4, 3), 255, np.uint8)
+    row = np.concatenate([frame, gap, heat(raw, (h, w)), gap, heat(reward_map, (h, w))], axis=1)
+    canvas = Image.new("RGB", (row.shape[1], h + 16), "white")
+    canvas.paste(Image.fromarray(row), (0, 16))
+    ImageDraw.Draw(canvas).text((2, 2), f"{text} | step {step} | frame, confidence map, reward map", fill="black")
+    return canvas
+
+
+def main(argv: list[str]) -> None:
+    args = parse_key_values(argv, DEFAULTS)
+    if not args["run"]:
+        raise SystemExit("run=DIR is required (a directory made by python -m copl_jax.train)")
+    try:
+        rgb, raw, reward_map, text, success = agent_episode(
+            args["run"], args["env"], int(args["instruction"]), int(args["seed"]), int(args["episode_seed"]),
+            args["greedy"].lower() in ("1", "true", "yes"))
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"error: {e}") from None
+    env = args["env"] or "trained"
+    out = args["out"] or str(Path(args["run"]) / f"agent_{env}_{args['instruction']}.gif")
+    images = [compose(rgb[t], raw[t], reward_map[t], text, t, int(args["scale"])) for t in range(len(rgb))]
+    images[0].save(out, save_all=True, append_images=images[1:], duration=80, loop=0)
+    print(f"wrote {out}: {len(images)} frames of '{text}' ({'success' if success else 'no success'})")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
