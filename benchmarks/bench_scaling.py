@@ -32,7 +32,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench_stages import BUILDERS, grounding_rollout, scan_steps  # noqa: E402
-from common import (child_measure, compile_note, fmt_bytes, interleaved_compiled, key_args, machine,  # noqa: E402
+from common import (child_measure, compile_note, memory_cell, interleaved_compiled, key_args, machine,  # noqa: E402
                     max_rss_bytes, memory_in_subprocess, print_child_result, write_results)
 from copl_jax.grounding.vit import DEFAULT_VIT, VIT_CONFIGS, ViTConfig  # noqa: E402
 
@@ -223,12 +223,7 @@ def main():
                   "|---|---|---|---|---|---|---|"]
         for label, r in rows.items():
             runs = ", ".join(f"{x:,.0f}" for x in r["runs"])
-            if args.memory == "rss":
-                sub = r.get("subprocess", {})
-                mem = sub.get("error") or (fmt_bytes(sub.get("max_rss_bytes")) + (
-                    f" ({fmt_bytes(sub['device_peak_bytes'])})" if sub.get("device_peak_bytes") else ""))
-            else:
-                mem = fmt_bytes((r["xla_memory"] or {}).get("total"))
+            mem = memory_cell(r, args.memory)
             per = r["units_per_call"] if factor == "vit" else 1
             flops = f"{r['flops'] / per / 1e6:,.1f}" if r["flops"] else "n/a"
             lines.append(f"| {label} | {r['rate']:,.0f} | {r['x_default']:.2f} | {runs} | {compile_note(r)} | "

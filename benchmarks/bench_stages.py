@@ -40,7 +40,7 @@ if "rss" in sys.argv or "--measure-one" in sys.argv:
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from common import (child_measure, compile_note, craftax_rollout, fmt_bytes, interleaved_compiled,  # noqa: E402
+from common import (child_measure, compile_note, memory_cell, craftax_rollout, interleaved_compiled,  # noqa: E402
                     key_args, machine, max_rss_bytes, memory_in_subprocess, print_child_result, random_rollout,
                     uniform_multidiscrete, write_results)
 from copl_jax.world import ACTION_DIMS, make  # noqa: E402
@@ -313,12 +313,7 @@ def main():
         runs = ", ".join(f"{x:,.0f}" for x in r["runs"])
         xp = f"{r['x_pixels']:.2f}" if r["x_pixels"] is not None else "n/a"
         xs = f"{r['x_symbolic']:.2f}" if r["x_symbolic"] is not None else "n/a"
-        if args.memory == "rss":
-            sub = r.get("subprocess", {})
-            mem = sub.get("error") or (fmt_bytes(sub.get("max_rss_bytes")) + (
-                f" ({fmt_bytes(sub['device_peak_bytes'])})" if sub.get("device_peak_bytes") else ""))
-        else:
-            mem = fmt_bytes((r["xla_memory"] or {}).get("total"))
+        mem = memory_cell(r, args.memory)
         lines.append(f"| {label} | {r['rate']:,.0f} | {xp} | {xs} | {runs} | {compile_note(r)} | "
                      f"{r['first_call_s']:.1f} | {mem} |")
     if skipped:

@@ -261,6 +261,16 @@ def fmt_bytes(n) -> str:
     return f"{n} B"
 
 
+def memory_cell(row: dict, mode: str) -> str:
+    """A result row's memory figure for a Markdown table: peak RSS of its subprocess (and device peak) for
+    ``mode == "rss"``, else XLA's memory analysis of the compiled program."""
+    if mode == "rss":
+        sub = row.get("subprocess", {})
+        return sub.get("error") or (fmt_bytes(sub.get("max_rss_bytes")) + (
+            f" ({fmt_bytes(sub['device_peak_bytes'])})" if sub.get("device_peak_bytes") else ""))
+    return fmt_bytes((row["xla_memory"] or {}).get("total"))
+
+
 def craftax_rollout(num_envs: int, num_steps: int, name: str = "Craftax-Classic-Symbolic-v1",
                     consume_obs: bool = False):
     """Jitted (key) -> scalar: ``num_steps`` auto-resetting random-policy steps of ``num_envs`` Craftax envs (the
