@@ -18,15 +18,16 @@ from copl_jax.grounding.vit import ViTConfig
 
 D = 8
 TINY = clip.GroundingConfig(
-    image=ViTConfig(image_hw=(8, 12), patch=4, width=16, depth=2, heads=2, embed_dim=D),
-    temporal=TemporalConfig(embed_dim=D, depth=1, heads=2, max_frames=4),
-    text=TextConfig(width=16, depth=1, heads=2, embed_dim=D),
+    image=ViTConfig(image_hw=(8, 12), patch=4, width=8, depth=1, heads=1, mlp_ratio=2, embed_dim=D),
+    temporal=TemporalConfig(embed_dim=D, depth=1, heads=1, max_frames=2, mlp_ratio=2),
+    text=TextConfig(width=8, depth=1, heads=1, mlp_ratio=2, embed_dim=D),
 )
 
 
 def tiny_cfg(out, **kw) -> pretrain.PretrainConfig:
-    base = dict(steps=6, batch=8, lr=3e-3, warmup=1, video_every=0, pool_size=2, world_size=40, biomes="plains",
-                out=str(out), ckpt_every=3, log_every=1, templates_per_word=2)
+    base = dict(steps=4, batch=4, lr=1e-2, warmup=1, video_every=0, pool_size=1, world_size=32, biomes="plains",
+                out=str(out), ckpt_every=2, log_every=1, templates_per_word=1, explain_weight=1.0,
+                expand_weight=1.0, sparsity_weight=1.0)
     return pretrain.PretrainConfig(**{**base, **kw})
 
 
@@ -85,17 +86,17 @@ def test_training_reduces_loss_and_resume_is_exact(tmp_path):
     out = tmp_path / "run"
     state = pretrain.run(tiny_cfg(out), TINY, progress=False)
     rows = [json.loads(line) for line in (out / "losses.jsonl").read_text().splitlines()]
-    assert [r["step"] for r in rows] == list(range(6))
+    assert [r["step"] for r in rows] == list(range(4))
     assert rows[-1]["mil"] < rows[0]["mil"]
     assert rows[-1]["total"] < rows[0]["total"]
     assert (out / "losses.png").exists()
 
-    # drop the last checkpoint: a resumed run restores step 3 and must redo steps 3-5 bit for bit
+    # drop the last checkpoint: a resumed run restores step 2 and must redo steps 2-3 bit for bit
     ckpts = out / "checkpoints"
-    assert sorted(int(p.name) for p in ckpts.iterdir() if p.name.isdigit()) == [3, 6]
-    shutil.rmtree(ckpts / "6")
+    assert sorted(int(p.name) for p in ckpts.iterdir() if p.name.isdigit()) == [2, 4]
+    shutil.rmtree(ckpts / "4")
     resumed = pretrain.run(tiny_cfg(out), TINY, progress=False)
-    assert int(resumed.step) == 6
+    assert int(resumed.step) == 4
     for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(resumed)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
@@ -196,3 +197,45 @@ def test_readout_loss_wants_each_present_word_to_win_a_patch():
     # and an absent word that wins a patch is penalised
     absent = np.array([[True, True, False]])
     assert float(pretrain.readout_mil_loss(with_cow, words, scale, absent, known)) > 1.0
+
+
+def test_explain_loss_wants_every_patch_on_a_word_of_the_image():
+    words = np.eye(3, dtype=np.float32)  # sky, grass, cow
+    labels = np.array([[True, True, False]])  # the cow is absent
+    known = np.ones_like(labels)
+    scale = np.log(100.0)
+    explained = np.array([[[words[0], words[1]]]])  # a 1 x 2 grid: sky, grass
+    cow_patch = np.array([[[words[0], words[2]]]])  # the second patch looks like the absent cow
+    assert float(pretrain.explain_loss(explained, words, scale, labels, known)) < 1e-3
+    assert float(pretrain.explain_loss(cow_patch, words, scale, labels, known)) > 10
+    # a word left out of the loss (a sliver at the edge: neither present nor known absent) may explain patches
+    unknown_cow = np.array([[True, True, False]])
+    assert float(pretrain.explain_loss(cow_patch, words, scale, labels, unknown_cow)) < 1e-3
+
+
+def test_sparsity_loss_is_the_mean_area_of_present_objects():
+    words = np.eye(3, dtype=np.float32)  # sky, grass, cow
+    foreground = np.array([False, False, True])
+    labels = np.array([[True, True, True]])
+    scale = np.log(1e4)
+    one = np.array([[[words[0], words[1], words[2], words[1]]]])  # the cow on 1 of 4 patches
+    two = np.array([[[words[0], words[2], words[2], words[1]]]])  # on 2 of 4
+    assert float(pretrain.sparsity_loss(one, words, scale, labels, foreground)) == pytest.approx(0.25, abs=1e-3)
+    assert float(pretrain.sparsity_loss(two, words, scale, labels, foreground)) == pytest.approx(0.5, abs=1e-3)
+
+
+def test_a_run_started_from_weights_carries_their_stages(tmp_path):
+    parent = {"command": "python -m copl_jax.grounding.pretrain steps=8", "steps": 8, "wall_s_this_run": 10.0,
+              "wall_s_with_setup": 12.0}
+    pretrained.write_manifest(tmp_path, parent)
+    cfg = pretrain.PretrainConfig(init=str(tmp_path), explain_weight=2.0, video_every=0)
+    timing = {"wall_s_this_run": 5.0, "wall_s_with_setup": 6.5}
+    lineage = pretrain._lineage(cfg, "python -m copl_jax.grounding.pretrain init=x", 3, timing)
+    assert lineage["steps"] == 11
+    assert [s["steps"] for s in lineage["stages"]] == [8, 3]
+    assert lineage["stages"][1]["losses"] == "clip + mil + readout + explain"
+    assert lineage["wall_s_total"] == pytest.approx(18.5)
+    # and the grandchild keeps both
+    pretrained.write_manifest(tmp_path, dict(parent, **lineage))
+    again = pretrain._lineage(cfg, "c", 1, timing)
+    assert len(again["stages"]) == 3 and again["steps"] == 12

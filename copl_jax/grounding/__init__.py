@@ -23,12 +23,14 @@ from copl_jax.grounding.confidence import (
     denoise,
     oracle_confidence_map,
 )
+from copl_jax.grounding.pretrained import ChecksumError, load_pretrained, read_manifest
 from copl_jax.grounding.prompts import NEGATIVE_WORDS, TEMPLATES
 from copl_jax.grounding.targets import TARGET_WORDS, extract_target, target_class_ids
 from copl_jax.grounding.tokenizer import tokenize
 from copl_jax.grounding.vit import VIT_CONFIGS, ViTConfig, encode_image
 
 __all__ = [
+    "ChecksumError",
     "ConfidenceMaps",
     "GROUNDING_CONFIGS",
     "GroundingConfig",
@@ -50,7 +52,9 @@ __all__ = [
     "encode_video",
     "extract_target",
     "init_grounding",
+    "load_pretrained",
     "oracle_confidence_map",
+    "read_manifest",
     "target_class_ids",
     "target_embeddings",
     "task_confidence_maps",

@@ -112,6 +112,9 @@ def _caption_tables():
 
 _ITEM_TOKENS, _ITEM_LEN, _PREFIX_TOKENS, _SUFFIX_TOKENS = _caption_tables()
 _IS_FOREGROUND = np.array([w not in _BACKGROUND_WORDS for w in VOCAB_WORDS])
+# Countable things (animals, flowers, mushrooms, items), as opposed to stuff that can fill the view.
+IS_OBJECT = np.array([w not in _MASS_NOUNS and w != "tree" for w in VOCAB_WORDS])
+IS_STUFF = np.array([w in _MASS_NOUNS for w in VOCAB_WORDS])
 
 
 # ------------------------------------------------------------------------------------------------------ captions

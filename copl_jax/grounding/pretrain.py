@@ -12,13 +12,20 @@ Losses (weights in ``PretrainConfig``):
   labels from the segmentation (words covering a sliver are left out). Word embeddings are the mean of a few
   random templates each step, so the 85-template ensemble used at test time is what training saw on average.
   In probes (shared/REFERENCE.md) this is what makes the patch map localise; CLIP alone does not.
+- ``readout``: the same multiple-instance idea on the confidence map's own quantity, the per-patch softmax over
+  all vocabulary words: a present word must win some patch, an absent one none (``readout_mil_loss``).
+- ``explain``: every patch must be explained by a word of its image: minus the log of the softmax mass on the
+  image's present (or unknown) words, on every patch (``explain_loss``). Measured probes, which also tried the
+  ``sparsity`` area prior on objects and the ``expand`` pooling for stuff words, are in docs/grounding.md.
 - ``video``: every ``video_every`` steps, clips of 16 expert frames against every instruction caption (softmax over
   the caption table, which holds each instruction short and long). The ViT is frozen for this term (a
   stop-gradient on the frame embeddings): it would double the step's cost and the frame losses train it anyway.
 
 Optimiser: AdamW with linear warm-up and cosine decay, global-norm clipping; the logit scale is clipped to
 [0, ln 100] after each update as in CLIP. Checkpoints: orbax, written atomically every ``ckpt_every`` steps;
-a run restarts from the newest one in ``out`` (``resume=false`` starts afresh). The loss log (``losses.jsonl``)
+a run restarts from the newest one in ``out`` (``resume=false`` starts afresh). ``init=DIR`` starts from exported
+weights instead (fresh optimiser and schedule), and the export then lists every stage the weights went through,
+with the summed wall time (``stages``, ``wall_s_total``). The loss log (``losses.jsonl``)
 and its plot (``losses.png``) are kept beside them.
 """
 
@@ -62,6 +69,10 @@ class PretrainConfig:
     clip_weight: float = 1.0
     mil_weight: float = 1.0
     readout_weight: float = 1.0  # the MIL loss on the softmax readout itself (see readout_mil_loss)
+    explain_weight: float = 0.0  # every patch explained by a word of the image (see explain_loss)
+    sparsity_weight: float = 0.0  # area prior on foreground words (see sparsity_loss)
+    expand_weight: float = 0.0  # present stuff words claim their region, not one patch (see expand_loss)
+    expand_sharpness: float = 10.0  # r of expand_loss's log-sum-exp pooling (0: mean, large: max)
     video_weight: float = 0.5
     video_every: int = 4  # 0: no video term
     clips_per_task: int = 1  # expert clips per task set of data.CLIP_TASK_SETS on a video step
@@ -78,6 +89,7 @@ class PretrainConfig:
     log_every: int = 10
     export: str = ""  # a directory to write grounding.npz + manifest.json into at the end ("" = none)
     max_minutes: float = 0.0  # stop (checkpoint and export) after this much wall time; 0 = no limit
+    init: str = ""  # a weights directory (grounding.npz + manifest.json) to start from instead of a fresh init
 
     def __post_init__(self):
         if self.model not in GROUNDING_CONFIGS:
@@ -111,7 +123,12 @@ def make_optimizer(cfg: PretrainConfig) -> optax.GradientTransformation:
 def init_state(cfg: PretrainConfig, model_config=None) -> TrainState:
     model_config = model_config or GROUNDING_CONFIGS[cfg.model]
     k_model, k_data = jax.random.split(jax.random.PRNGKey(cfg.seed))
-    params = init_grounding(k_model, model_config)
+    if cfg.init:
+        from copl_jax.grounding.pretrained import load_pretrained
+
+        params = load_pretrained(cfg.init)
+    else:
+        params = init_grounding(k_model, model_config)
     mil = MilHead(jnp.float32(cfg.mil_scale_init), jnp.float32(cfg.mil_bias_init))
     return TrainState(jnp.int32(0), params, mil, make_optimizer(cfg).init((params, mil)), k_data)
 
@@ -167,6 +184,49 @@ def readout_mil_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: c
     return jnp.sum(loss * known) / jnp.maximum(known.sum(), 1)
 
 
+def _readout_logits(patch_emb, word_emb, logit_scale):
+    return jnp.exp(logit_scale) * jnp.einsum("bhwd,kd->bhwk", _unit(patch_emb), _unit(word_emb))
+
+
+def explain_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.Array, labels: chex.Array,
+                 known: chex.Array) -> chex.Array:
+    """Every patch must be explained by a word the image has: per patch, minus the log of the softmax mass (over
+    all vocabulary words, as the confidence map computes it) that falls on the image's present words (and on its
+    unknown ones, the slivers). An absent word is pushed down on every patch, not only on its best one, so it
+    cannot win patches anywhere; nothing here says which present word a patch belongs to (image-level labels
+    only). patch_emb float[B, Hp, Wp, D], word_emb float[W, D], labels/known bool[B, W] -> float[]."""
+    logits = _readout_logits(patch_emb, word_emb, logit_scale)
+    allowed = (labels | ~known)[:, None, None, :]
+    in_image = jax.nn.logsumexp(jnp.where(allowed, logits, -jnp.inf), axis=-1)
+    return jnp.mean(jax.nn.logsumexp(logits, axis=-1) - in_image)
+
+
+def sparsity_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.Array, labels: chex.Array,
+                  foreground: chex.Array) -> chex.Array:
+    """An area prior: the mean over patches of the softmax probability of each present foreground word (animals,
+    flowers, items), averaged over those (image, word) pairs. Small, against the readout term's "win one patch",
+    it keeps a word from spreading over the ground around it. foreground bool[W] -> float[]."""
+    probs = jax.nn.softmax(_readout_logits(patch_emb, word_emb, logit_scale), axis=-1).mean(axis=(1, 2))
+    sel = labels & foreground[None]
+    return jnp.sum(probs * sel) / jnp.maximum(sel.sum(), 1)
+
+
+def expand_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.Array, labels: chex.Array,
+                stuff: chex.Array, sharpness: float) -> chex.Array:
+    """Stuff (sky, grass, water, sand, leaves, ...) is not one thing in one patch: a present stuff word's score is
+    a log-sum-exp pooling of its per-patch softmax probability, ``log(mean_p exp(r * prob)) / r`` (between the
+    mean and the max), and the loss is minus its log, averaged over present (image, stuff word) pairs. A word then
+    gains by winning all of its region, so sky contests the patches that leaves would otherwise take in every
+    forest picture; which patches it wins is still left to the model (image-level labels only).
+    stuff bool[W] -> float[]."""
+    probs = jax.nn.softmax(_readout_logits(patch_emb, word_emb, logit_scale), axis=-1)
+    n = probs.shape[1] * probs.shape[2]
+    pooled = (jax.nn.logsumexp(sharpness * probs, axis=(1, 2)) - jnp.log(n)) / sharpness  # [B, W]
+    sel = labels & stuff[None]
+    loss = -jnp.log(jnp.maximum(pooled, 1e-6))
+    return jnp.sum(loss * sel) / jnp.maximum(sel.sum(), 1)
+
+
 @struct.dataclass
 class StepData:
     """What a training step needs besides the state, built once (all arrays; jit-constant)."""
@@ -177,8 +237,8 @@ class StepData:
     clip_sources: tuple
 
 
-def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes, word_emb: chex.Array
-                 ) -> dict[str, chex.Array]:
+def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes, word_emb: chex.Array,
+                 expand_sharpness: float = 10.0) -> dict[str, chex.Array]:
     image_emb, patch_emb = encode_frames(params, scenes.rgb)
     frame_video = encode_video(params, image_emb[:, None])
     text = encode_text(params, scenes.tokens)
@@ -187,7 +247,12 @@ def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes
     return {"clip": clip_loss(frame_video, text, clamped_logit_scale(params), same),
             "mil": mil_loss(scores, scenes.labels, scenes.known),
             "readout": readout_mil_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
-                                        scenes.known)}
+                                        scenes.known),
+            "explain": explain_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels, scenes.known),
+            "sparsity": sparsity_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
+                                      jnp.asarray(data.IS_OBJECT)),
+            "expand": expand_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
+                                  jnp.asarray(data.IS_STUFF), expand_sharpness)}
 
 
 def video_loss(params: GroundingParams, rgb: chex.Array, caption: chex.Array, caption_tokens: chex.Array
@@ -213,8 +278,10 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     def loss_fn(trainable):
         params, head = trainable
         word_emb = word_embeddings(params, k_words, static.word_tokens, cfg.templates_per_word)
-        terms = frame_losses(params, head, scenes, word_emb)
-        total = cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"] + cfg.readout_weight * terms["readout"]
+        terms = frame_losses(params, head, scenes, word_emb, cfg.expand_sharpness)
+        total = (cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"]
+                 + cfg.readout_weight * terms["readout"] + cfg.explain_weight * terms["explain"]
+                 + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"])
         if with_video:
             terms["video"] = video_loss(params, clips, caption, static.caption_tokens)
             total = total + cfg.video_weight * terms["video"]
@@ -262,7 +329,7 @@ def plot_losses(log_path: Path, png_path: Path) -> None:
     if not rows:
         return
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for name in ("total", "clip", "mil", "readout", "video"):
+    for name in ("total", "clip", "mil", "readout", "explain", "sparsity", "expand", "video"):
         pts = [(r["step"], r[name]) for r in rows if name in r]
         if pts:
             x, y = zip(*pts)
@@ -361,14 +428,47 @@ def run(cfg: PretrainConfig, model_config=None, progress: bool = True) -> TrainS
     if cfg.export:
         from copl_jax.grounding.pretrained import save_pretrained
 
+        command = "python -m copl_jax.grounding.pretrain " + " ".join(shlex.quote(a) for a in sys.argv[1:])
         save_pretrained(state.params, cfg.export, {
-            "command": "python -m copl_jax.grounding.pretrain " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+            "command": command,
             "pretrain_config": dataclasses.asdict(cfg),
             "seed": cfg.seed,
-            "steps": int(state.step),
             **{f"{k}": v for k, v in timing.items()},
+            **_lineage(cfg, command, int(state.step), timing),  # "steps": all updates the weights have had
         })
     return state
+
+
+def loss_names(cfg: PretrainConfig) -> str:
+    """The loss terms a config trains with, e.g. "clip + mil + readout + explain"."""
+    names = [n for n, w in (("clip", cfg.clip_weight), ("mil", cfg.mil_weight), ("readout", cfg.readout_weight),
+                            ("explain", cfg.explain_weight), ("sparsity", cfg.sparsity_weight),
+                            ("expand", cfg.expand_weight)) if w]
+    if cfg.video_every and cfg.video_weight:
+        names.append(f"video (every {cfg.video_every}th step)")
+    return " + ".join(names)
+
+
+def _lineage(cfg: PretrainConfig, command: str, steps: int, timing: dict) -> dict:
+    """``stages`` (every run the weights descend from, oldest first), their summed ``wall_s_total`` and ``steps``
+    (all updates): a run started from ``init`` carries the stages of the weights it started from, and its own
+    steps add to theirs (its optimiser and schedule start afresh). A run resumed in the same ``out`` directory is
+    one stage, but its timing covers only the part since the resume."""
+    stage = {"command": command, "steps": steps, "wall_s_this_run": timing["wall_s_this_run"],
+             "wall_s_with_setup": timing["wall_s_with_setup"], "losses": loss_names(cfg)}
+    stages, parent_steps = [], 0
+    if cfg.init:
+        from copl_jax.grounding.pretrained import read_manifest
+
+        parent = read_manifest(cfg.init)
+        stages = list(parent.get("stages") or [{k: parent[k] for k in ("command", "steps", "wall_s_this_run",
+                                                                         "wall_s_with_setup") if k in parent}])
+        parent_steps = int(parent.get("steps", 0))
+        stage["init"] = cfg.init
+        stage["init_sha256"] = parent.get("sha256", "")
+    stages.append(stage)
+    return {"steps": parent_steps + steps, "stages": stages,
+            "wall_s_total": round(sum(s.get("wall_s_with_setup", 0) for s in stages), 1)}
 
 
 def main(argv: list[str] | None = None) -> None:
