@@ -6,7 +6,7 @@ next to Craftax-Classic-Symbolic and Craftax-Classic-Pixels (random policy, 64 e
 Stages (task set ``hunting``, random policy, auto-reset, everything in one jitted ``lax.scan`` of vmapped steps):
   world      (a) the world step only (no rendering)
   render     (b) + first-person RGB in every observation (consumed, so it cannot be optimised away); through
-             ``VoxelWorld.step``, which renders twice per step (stepped and reset frame), unless --render-once
+             ``VoxelWorld.step``, which renders once per step (--final-rgb: also the pre-reset frame, twice)
   grounding  (c) + the grounding forward on every frame: ``clip.encode_frames`` (ViT + MaskCLIP readout + temporal
              model), ``task_confidence_maps`` for the env's task target, ``confidence.denoise``; shipped weights,
              target embeddings computed once outside the step
@@ -54,37 +54,22 @@ CRAFTAX = {"Craftax-Classic-Symbolic": ("Craftax-Classic-Symbolic-v1", False),
 
 
 # ------------------------------------------------------------------------------------------------- stages (a)-(c)
-def render_once(env):
-    """A drop-in for ``env`` whose ``step`` renders once: world step without rendering, auto-reset select, then
-    render the observation each env shows next (as copl_jax.train's rollout does). ``VoxelWorld.step`` renders the
-    stepped frame and the reset frame and selects; ``final_observation`` here carries no RGB."""
-
-    class RenderOnce:
-        def __init__(self, inner):
-            self.inner = inner
-
-        def reset(self, key, params):
-            return self.inner.reset(key, params)
-
-        def step(self, key, state, action, params):
-            k_step, k_reset = jax.random.split(key)
-            obs_step, state_step, reward, terminated, truncated, info = self.inner.step_env(
-                k_step, state, action, params.replace(render=False))
-            done = terminated | truncated
-            reset = self.inner.reset_state(k_reset, params)
-            state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset, state_step)
-            return (self.inner.observe(state, params), state, reward, terminated, truncated,
-                    dict(info, final_observation=obs_step))
-
-    return RenderOnce(env)
-
-
-RENDER_ONCE = [False]  # set by --render-once: stages (b) and (c) step through ``render_once(env)``
+FINAL_RGB = [False]  # set by --final-rgb: stages (b) and (c) also render each pre-reset frame (the old double render)
 
 
 def _make(task, **make_kw):
     env, params = make(task, **make_kw)
-    return (render_once(env) if RENDER_ONCE[0] and params.render else env), params
+    if not FINAL_RGB[0]:
+        return env, params
+
+    class FinalRgb:  # VoxelWorld.step with final_rgb=True: two renders a step
+        reset = staticmethod(env.reset)
+
+        @staticmethod
+        def step(key, state, action, params):
+            return env.step(key, state, action, params, final_rgb=True)
+
+    return FinalRgb(), params
 
 
 def world_rollout(num_envs: int, num_steps: int, task: str = TASK, **make_kw):
@@ -245,7 +230,7 @@ def labels(args) -> list[str]:
 
 def child_args(args) -> list[str]:
     return ["--env-steps", str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps",
-            str(args.max_steps)] + (["--render-once"] if args.render_once else [])
+            str(args.max_steps)] + (["--final-rgb"] if args.final_rgb else [])
 
 
 def main():
@@ -263,12 +248,12 @@ def main():
     parser.add_argument("--memory", choices=("xla", "rss"), default="xla",
                         help="xla: compiled memory analysis; rss: also a fresh subprocess per configuration")
     parser.add_argument("--no-craftax", action="store_true")
-    parser.add_argument("--render-once", action="store_true",
-                        help="stages (b), (c): render once per step after the auto-reset select (as the trainer "
-                             "does) instead of VoxelWorld.step's two renders")
+    parser.add_argument("--final-rgb", action="store_true",
+                        help="stages (b), (c): VoxelWorld.step(final_rgb=True), which also renders each pre-reset "
+                             "frame (two renders a step; the library's behaviour before 2026-12-15)")
     parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    RENDER_ONCE[0] = args.render_once
+    FINAL_RGB[0] = args.final_rgb
 
     if args.measure_one:  # child of --memory rss
         rss0 = max_rss_bytes()
@@ -300,7 +285,7 @@ def main():
 
     command = (f"python benchmarks/bench_stages.py --envs {args.envs} --stages {args.stages} --env-steps "
                f"{args.env_steps} --repeats {args.repeats} --memory {args.memory}"
-               + (" --render-once" if args.render_once else ""))
+               + (" --final-rgb" if args.final_rgb else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     lines = [
         f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",

@@ -201,7 +201,8 @@ def _run_expert(env, params, keys, steps):
         def body(carry, k):
             state, first = carry
             k_act, k_env = jax.random.split(k)
-            _, state, _, term, trunc, info = env.step(k_env, state, expert_act(k_act, state, params), params)
+            _, state, _, term, trunc, info = env.step(k_env, state, expert_act(k_act, state, params), params,
+                                                final_rgb=True)
             done = term | trunc
             # the frame after the action is info's final_observation; a done step's distance is still the old
             # episode's, and the next frame starts a new one

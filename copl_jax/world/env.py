@@ -121,18 +121,21 @@ class VoxelWorld:
         return jnp.stack([cx + 0.5, ground[cx, cz].astype(jnp.float32), cz + 0.5], axis=-1)
 
     # ------------------------------------------------------------------------------------------------ step
-    def step(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams):
+    def step(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams,
+             final_rgb: bool = False):
         """One tick. ``action`` is int32[2] (movement, interaction). Auto-resets finished episodes; the observation
-        before the reset is ``info['final_observation']``."""
+        before the reset is ``info['final_observation']``.
+
+        The frame is rendered once, for the state each env shows next (the reset state where an episode ended).
+        ``final_observation`` has every field but ``rgb``; ``final_rgb=True`` renders the pre-reset frame too, which
+        under ``vmap`` is a second render of every env every step (half the speed: docs/performance.md)."""
         k_step, k_reset = jax.random.split(key)
-        obs_step, state_step, reward, terminated, truncated, info = self.step_env(k_step, state, action, params)
+        obs_step, state_step, reward, terminated, truncated, info = self.step_env(
+            k_step, state, action, params.replace(render=params.render and final_rgb))
         done = terminated | truncated
-        state_reset = self.reset_state(k_reset, params)
-        obs_reset = self.observe(state_reset, params)
-        state = _tree_select(done, state_reset, state_step)
-        obs = _tree_select(done, obs_reset, obs_step)
+        state = _tree_select(done, self.reset_state(k_reset, params), state_step)
         info = dict(info, final_observation=obs_step)
-        return obs, state, reward, terminated, truncated, info
+        return self.observe(state, params), state, reward, terminated, truncated, info
 
     def step_env(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams):
         """One tick without auto-reset."""
