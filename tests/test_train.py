@@ -30,7 +30,9 @@ def tiny_config(tmp_path, *extra) -> RunConfig:
 @pytest.fixture(scope="module")
 def tiny_trainer(tmp_path_factory):
     cfg = tiny_config(tmp_path_factory.mktemp("run"), "total_steps=120")
-    return Trainer(cfg, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
+    trainer = Trainer(cfg, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
+    trainer.compile()  # both programs at once, ahead of time, as train() does
+    return trainer
 
 
 def read_metrics(path):
@@ -128,10 +130,8 @@ def test_nan_stops_the_run_and_keeps_the_checkpoint(tiny_trainer, tmp_path):
     train(cfg, max_chunks=1, trainer=tiny_trainer)
 
     class Poisoned:  # the same trainer whose next chunk returns NaN losses
-        env = tiny_trainer.env
-
-        def init_seeds(self):
-            return tiny_trainer.init_seeds()
+        def __getattr__(self, name):
+            return getattr(tiny_trainer, name)
 
         def chunk(self, runner):
             runner, metrics = tiny_trainer.chunk(runner)

@@ -15,8 +15,8 @@ focal_coef: 5.0        # lambda
 kernel_sigma: 3.0      # Gaussian kernel sigma = grid size / kernel_sigma
 novelty_coef: 0.3      # ND_CLIP coefficient
 clip_coef: 1.0         # MineCLIP reward coefficient
-updates_per_chunk: 4   # PPO updates per jitted call
-ckpt_every: 1          # chunks between checkpoints
+updates_per_chunk: 1   # PPO updates per jitted call (more: fewer host round trips, a later first report)
+ckpt_every: 4          # chunks between checkpoints (and at the end, at max_minutes)
 final_slots: 0         # episode ends per step whose last frame is rendered; 0: num_envs // 8
 stagger_starts: true
 progress: true

@@ -10,7 +10,6 @@ from copl_jax.train.config import RunConfig, compose, run_config
 from copl_jax.train.program import RunnerState, Trainer
 
 
-
 def bench_rollout(num_envs: int, num_steps: int):  # benchmarks/bench_stages.py hook (d)
     from copl_jax.train.bench import bench_rollout as hook
 
@@ -23,4 +22,11 @@ def bench_train(num_envs: int, num_steps: int):  # benchmarks/bench_stages.py ho
     return hook(num_envs, num_steps)
 
 
-__all__ = ["RunConfig", "RunnerState", "Trainer", "bench_rollout", "bench_train", "compose", "run_config"]
+def bench_flops():  # benchmarks/bench_roofline.py hook: FLOPs per env step of the training program
+    from copl_jax.train.bench import bench_flops as hook
+
+    return hook()
+
+
+__all__ = ["RunConfig", "RunnerState", "Trainer", "bench_flops", "bench_rollout", "bench_train", "compose",
+           "run_config"]

@@ -1,7 +1,8 @@
-"""Hooks for benchmarks/bench_stages.py: the trainer's rollout and its full update as timed, jitted functions.
+"""Hooks for the benchmarks: the trainer's rollout and its full update as timed, jitted functions
+(benchmarks/bench_stages.py), and its loop-free pieces for XLA's FLOP count (benchmarks/bench_roofline.py).
 
-Each returns (jitted fn, args_fn(i) -> args, env steps per call) for one seed of the default configuration
-(hunting, focal reward, shipped grounding model, ppo=default shapes) at ``num_envs`` envs.
+``bench_rollout``/``bench_train`` return (jitted fn, args_fn(i) -> args, env steps per call) for one seed of the
+default configuration (hunting, focal reward, shipped grounding model, ppo=default shapes) at ``num_envs`` envs.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import functools
 
 import jax
+import jax.numpy as jnp
 
 from copl_jax.train.config import run_config
 from copl_jax.train.program import Trainer
@@ -43,3 +45,37 @@ def bench_train(num_envs: int, num_steps: int):
     trainer, runner = _trainer(num_envs, steps)
     fn = jax.jit(lambda r: trainer.update_one(r)[1]["loss"])
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
+
+
+def bench_flops(num_envs: int = 32, num_steps: int = 120) -> dict:
+    """{label: (jitted fn, args, env steps)}: the matmul work of one env step of the default training program, as
+    loop-free programs (XLA's cost analysis counts a loop body once, so the scanned program cannot be counted
+    whole). FLOPs / env steps of the three add up to the program's per env step, minus the world and renderer
+    (loops, no matmuls) and the optimiser (per parameter, not per step)."""
+    from copl_jax.train.rollout import ground
+
+    cfg = run_config(["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={_round_steps(num_envs, num_steps)}",
+                      "progress=false"])
+    trainer = Trainer(cfg)
+    runner = trainer.abstract_runner()  # shapes are all a FLOP count needs: nothing runs
+    runner = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), runner)  # one seed
+    g, env = trainer.grounder, runner.env
+    frames = num_envs + cfg.num_final_slots  # the step's render batch: every env's next frame + final-frame slots
+    h, w = cfg.world.image_height, cfg.world.image_width
+    rgb = jnp.zeros((frames, h, w, 3), jnp.uint8)
+    seg, task = jnp.zeros((frames, h, w), jnp.int32), jnp.zeros((frames,), jnp.int32)
+    grounding = jax.jit(lambda g, rgb: ground(g, rgb, seg, task, chunk=frames))
+    policy = jax.jit(lambda p, h, x, s: trainer.net.apply(p, h, x, s)[2].sum())
+
+    def surrogate(p, h, x, s):  # every output of the network in the loss, as PPO's is
+        _, dist, value = trainer.net.apply(p, h, x, s)
+        return (dist.log_prob(x.prev_action).sum() + dist.entropy().sum() + value.sum())
+
+    # PPO visits every sample once per epoch: forward + backward of one step per sample, epochs times
+    update = jax.jit(jax.grad(surrogate))
+    return {
+        "grounding forward (frames per env step incl. final slots)": (grounding, (g, rgb), num_envs),
+        "policy forward in the rollout": (policy, (runner.params, env.hidden, env.inputs, env.start), num_envs),
+        f"PPO update (forward + backward x {cfg.ppo.epochs} epochs)": (
+            update, (runner.params, env.hidden, env.inputs, env.start), num_envs / cfg.ppo.epochs),
+    }

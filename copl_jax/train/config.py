@@ -61,8 +61,8 @@ class RunConfig:
     kernel_sigma: float = 3.0  # kernel sigma = grid size / kernel_sigma (paper 3; ablations 5, 2)
     novelty_coef: float = 0.3
     clip_coef: float = 1.0
-    updates_per_chunk: int = 4  # PPO updates inside one jitted call
-    ckpt_every: int = 1  # chunks between checkpoints
+    updates_per_chunk: int = 1  # PPO updates inside one jitted call
+    ckpt_every: int = 4  # chunks between checkpoints (and whenever the run stops)
     out_dir: str = "runs/default"
     progress: bool = True
     max_minutes: float | None = None  # stop (checkpointed, resumable) after the first chunk past this time

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import chex
@@ -70,8 +71,9 @@ class Trainer:
         self.novelty_net = NoveltyPredictor(self.embed_dim)
         self.novelty_optimizer = optax.adam(NOVELTY_LR)
         self.stepper = self.make_stepper(self.env_params, self.grounder)
-        self._chunk = jax.jit(jax.vmap(self.chunk_one), donate_argnums=0)
-        self._init = jax.jit(jax.vmap(self.init_one))
+        self._chunk_jit = jax.jit(jax.vmap(self.chunk_one), donate_argnums=0)
+        self._init_jit = jax.jit(jax.vmap(self.init_one))
+        self._chunk, self._init = self._chunk_jit, self._init_jit  # replaced by executables in compile()
 
     def make_stepper(self, env_params, grounder) -> Stepper:
         cfg = self.cfg
@@ -90,10 +92,42 @@ class Trainer:
             novelty=NoveltyState(nov_params, self.novelty_optimizer.init(nov_params), rewards.RunningMoments.create()),
             key=k_run, update=jnp.int32(0))
 
+    def seed_keys(self) -> chex.Array:
+        return jnp.stack([jax.random.PRNGKey(self.cfg.seed + s) for s in range(self.cfg.seeds)])
+
     def init_seeds(self) -> RunnerState:
         """Seeds ``cfg.seed .. cfg.seed + seeds - 1``, stacked on a leading axis."""
-        keys = jnp.stack([jax.random.PRNGKey(self.cfg.seed + s) for s in range(self.cfg.seeds)])
-        return self._init(keys)
+        return self._init(self.seed_keys())
+
+    def abstract_runner(self) -> RunnerState:
+        """Shapes and dtypes of ``init_seeds()``'s result, without running (or compiling) it."""
+        return jax.eval_shape(self._init_jit, self.seed_keys())
+
+    def compile(self, init: bool = True, parallel: bool = True) -> dict:
+        """Compile the chunk program (and the init program, unless ``init=False``, e.g. when resuming) ahead of
+        the first call, both at once: XLA compiles without the GIL, so the init program's compile hides behind
+        the chunk's on a second core. Later ``init_seeds``/``chunk`` calls use the executables. Returns seconds
+        per program (compile time, measured from the common start); ``parallel=False`` compiles one after the
+        other (benchmarks/bench_startup.py compares the two)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        t0 = time.perf_counter()
+        jobs = {"chunk": (self._chunk_jit, self.abstract_runner())} if self._chunk is self._chunk_jit else {}
+        if init and self._init is self._init_jit:
+            jobs["init"] = (self._init_jit, self.seed_keys())
+
+        def timed(fn, arg):
+            compiled = fn.lower(arg).compile()
+            return compiled, time.perf_counter() - t0
+
+        with ThreadPoolExecutor(max(len(jobs), 1) if parallel else 1) as pool:
+            futures = {name: pool.submit(timed, *job) for name, job in jobs.items()}
+            done = {name: f.result() for name, f in futures.items()}
+        if "chunk" in done:
+            self._chunk = done["chunk"][0]
+        if "init" in done:
+            self._init = done["init"][0]
+        return {name: seconds for name, (_, seconds) in done.items()}
 
     # ---------------------------------------------------------------------------------------------- phases
     def rollout(self, runner: RunnerState):

@@ -123,9 +123,10 @@ def encode_frames_chunked(params: clip.GroundingParams, rgb: chex.Array, chunk: 
     return emb.reshape(-1, emb.shape[-1])[:b], patch.reshape(-1, *patch.shape[2:])[:b]
 
 
-def ground(g: Grounder, rgb: chex.Array, seg: chex.Array, task_id: chex.Array) -> FrameView:
+def ground(g: Grounder, rgb: chex.Array, seg: chex.Array, task_id: chex.Array,
+           chunk: int = GROUNDING_CHUNK) -> FrameView:
     """rgb uint8[B, H, W, 3], seg int32[B, H, W], task_id int32[B] -> FrameView[B]."""
-    image_emb, patch_emb = encode_frames_chunked(g.params, rgb)
+    image_emb, patch_emb = encode_frames_chunked(g.params, rgb, chunk)
     if g.oracle:  # UPPER BOUND: ground truth instead of the model
         raw = jax.vmap(oracle_confidence_map, in_axes=(0, 0, None))(seg, g.oracle_ids[task_id], g.patch)
         reward_map = (raw > DENOISE_TAU).astype(jnp.float32)

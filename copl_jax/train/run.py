@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import os
+import re
 import time
 from pathlib import Path
 
@@ -25,7 +26,9 @@ from copl_jax.train.config import RunConfig
 from copl_jax.train.program import RunnerState, Trainer
 
 # Settings that may change between a run and its resumption (they do not change what is computed).
-RESUMABLE_DIFFERENCES = ("progress", "max_minutes", "total_steps")
+# settings that change how a run is driven, not what it computes
+RESUMABLE_DIFFERENCES = ("progress", "max_minutes", "total_steps", "updates_per_chunk", "ckpt_every")
+log = logging.getLogger(__name__)
 METRICS_FILE = "metrics.csv"
 
 
@@ -110,10 +113,11 @@ def checkpoint_manager(out: Path) -> ocp.CheckpointManager:
 
 
 def restore_runner(manager: ocp.CheckpointManager, template: RunnerState, step: int | None = None):
+    """The checkpointed runner shaped like ``template`` (arrays or ``jax.ShapeDtypeStruct``s); None if none."""
     step = manager.latest_step() if step is None else step
     if step is None:
         return None
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
+    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template)
     return manager.restore(step, args=ocp.args.StandardRestore(abstract))
 
 
@@ -132,15 +136,19 @@ def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None
     _check_same_run(out, cfg)
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     trainer = trainer or Trainer(cfg)
-    runner = trainer.init_seeds()
     manager = checkpoint_manager(out)
-    restored = restore_runner(manager, runner)
+    resuming = manager.latest_step() is not None
+    compile_s = trainer.compile(init=not resuming)
+    if compile_s:
+        log.info("compiled %s in %.0f s", " and ".join(compile_s), max(compile_s.values()))
     metrics_path = out / METRICS_FILE
-    if restored is not None:
-        runner = restored
+    if resuming:
+        runner = restore_runner(manager, trainer.abstract_runner())
         _rewrite_csv(metrics_path, int(np.asarray(runner.update)[0]))
-    elif metrics_path.exists():
-        metrics_path.unlink()  # a fresh run starts a fresh log
+    else:
+        runner = trainer.init_seeds()
+        if metrics_path.exists():
+            metrics_path.unlink()  # a fresh run starts a fresh log
 
     writer = _tensorboard(out)
     k = cfg.updates_per_chunk
@@ -165,7 +173,9 @@ def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None
             _log_tensorboard(writer, rows, cfg.seeds)
             done_updates += k
             chunks_run += 1
-            if chunks_run % cfg.ckpt_every == 0 or done_updates >= total_chunks * k:
+            stop = ((max_chunks is not None and chunks_run >= max_chunks)
+                    or (cfg.max_minutes is not None and time.time() - t_start > 60 * cfg.max_minutes))
+            if chunks_run % cfg.ckpt_every == 0 or done_updates >= total_chunks * k or stop:
                 manager.save(done_updates, args=ocp.args.StandardSave(runner))
                 manager.wait_until_finished()
             last = rows[-cfg.seeds:]
@@ -173,12 +183,7 @@ def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None
             bar.set_postfix(sps=f"{cfg.seeds * steps_per_chunk / (time.time() - t0):.0f}",
                             success=f"{np.nanmean([r['success_rate'] for r in last]):.2f}",
                             ret=f"{np.nanmean([r['return_mean'] for r in last]):.1f}")
-            if max_chunks is not None and chunks_run >= max_chunks:
-                break
-            if cfg.max_minutes is not None and time.time() - t_start > 60 * cfg.max_minutes:
-                if chunks_run % cfg.ckpt_every:
-                    manager.save(done_updates, args=ocp.args.StandardSave(runner))
-                    manager.wait_until_finished()
+            if stop:
                 break
     finally:
         bar.close()
@@ -207,7 +212,15 @@ def _log_tensorboard(writer, rows: list[dict], seeds: int) -> None:
                 continue
             values = [r[name] for r in group if not math.isnan(r[name])]
             if values:
-                writer.add_scalar(f"train/{name}", float(np.mean(values)), step)
+                writer.add_scalar(f"train/{_tensorboard_tag(name)}", float(np.mean(values)), step)
+
+
+def _tensorboard_tag(name: str) -> str:
+    """'success[hunt a cow]' -> 'success/hunt_a_cow' (TensorBoard tags allow [A-Za-z0-9_./-])."""
+    if name.endswith("]") and "[" in name:
+        head, task = name[:-1].split("[", 1)
+        name = f"{head}/{task}"
+    return re.sub(r"[^A-Za-z0-9_./-]", "_", name)
 
 
 def load_run(run_dir: str | Path) -> tuple[RunConfig, dict, int]:
