@@ -21,6 +21,7 @@ import datetime
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -49,6 +50,10 @@ SUITE = {
                                      "--env-steps", "1024", "--repeats", "3"],
                 ["--factors", "envs,vit", "--stage", "world", "--envs", "8,16", "--vits", "64x2", "--vit-batch", "4",
                  "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "scaling"),
+    # its own caches (cold = empty), so its place in the order does not matter
+    "startup": ("bench_startup.py", ["--modes", "cold-parallel,warm"],
+                ["--modes", "cold-parallel", "--overrides", "num_envs=4,ppo.num_steps=10,ppo.minibatches=2,"
+                 "ppo.epochs=1"], "startup"),
 }
 
 
@@ -94,6 +99,16 @@ def headline(results: Path) -> list[str]:
         lines += ["", f"Roofline: fp32 matmul peak {data['peak_fp32_flops'] / 1e9:,.0f} GFLOP/s; grounding forward "
                   f"{g['flops_per_frame'] / 1e6:,.0f} MFLOP/frame at {g['wall_rate']:,.0f} frames/s = "
                   f"**{g['fraction_of_peak']:.0%} of peak** (goal >= 35%)."]
+        flops = data.get("train_flops_per_env_step") or {}
+        if flops and all(flops.values()):
+            lines += ["", f"Training program: {sum(flops.values()) / 1e6:,.0f} MFLOP per env step ("
+                      + ", ".join(f"{k} {v / 1e6:,.1f}" for k, v in flops.items()) + ")."]
+    startup = results / "startup.json"
+    if startup.exists():
+        rows = json.loads(startup.read_text())["rows"]
+        lines += ["", "Command to first update: " + "; ".join(
+            f"{mode} {statistics.median(r['marks']['first_update'] for r in rs):.0f} s" for mode, rs in rows.items())
+            + " (goal <= 60 s)."]
     return lines
 
 

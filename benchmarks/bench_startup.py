@@ -1,0 +1,106 @@
+"""Time from the command to the first PPO update of the default training program, cold (empty XLA cache) and warm
+(a restart: the persistent cache holds the programs), with the init and chunk programs compiled side by side
+(``Trainer.compile``, the default) or one after the other.
+
+    python benchmarks/bench_startup.py [--env hunting] [--modes cold-parallel,cold-serial,warm] [--repeats 1]
+        [--overrides key=value,...]
+
+Each measurement is a fresh Python process (imports and all), timed by this script from spawn to the end of the
+first update, with its phases: imports, building the Trainer (terrain pools, grounding weights, text side),
+compile, init, first update. "cold" points JAX's persistent cache at an empty directory; "warm" at the one the
+cold run just filled. Issue 6's goal: at most 60 s from the command to the first update.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from common import machine, write_results
+
+CHILD = r"""
+import json, os, sys, time
+t0 = float(sys.argv[1])
+marks = {}
+os.environ["COPL_JAX_CACHE"] = sys.argv[2]
+import jax
+from copl_jax.train import Trainer, run_config
+from copl_jax.train.run import enable_compilation_cache
+enable_compilation_cache()  # as the command line does
+marks["imports"] = time.time() - t0
+cfg = run_config([f"env={sys.argv[3]}", "progress=false", "out_dir=/tmp/copl_bench_startup", *sys.argv[5:]])
+trainer = Trainer(cfg)
+marks["trainer"] = time.time() - t0
+seconds = trainer.compile(parallel=sys.argv[4] == "parallel")
+marks["compile"] = time.time() - t0
+runner = trainer.init_seeds()
+jax.block_until_ready(runner)
+marks["init"] = time.time() - t0
+runner, metrics = trainer.chunk(runner)
+jax.block_until_ready(metrics)
+marks["first_update"] = time.time() - t0
+print("RESULT " + json.dumps({"marks": marks, "compile_s": seconds}))
+"""
+
+
+def measure(env: str, cache: str, parallel: bool, overrides: list[str]) -> dict:
+    t0 = time.time()
+    out = subprocess.run([sys.executable, "-c", CHILD, str(t0), cache, env, "parallel" if parallel else "serial",
+                          *overrides], capture_output=True, text=True)
+    if out.returncode:
+        raise SystemExit(f"the measured process failed:\n{out.stderr[-3000:]}")
+    line = next(x for x in out.stdout.splitlines() if x.startswith("RESULT "))
+    return json.loads(line[len("RESULT "):])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="hunting")
+    parser.add_argument("--modes", default="cold-parallel,cold-serial,warm")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--overrides", default="", help="extra key=value overrides, comma-separated (e.g. a quick "
+                                                        "check: num_envs=4,ppo.num_steps=10,ppo.minibatches=2)")
+    args = parser.parse_args()
+    rows: dict[str, list[dict]] = {}
+    for _ in range(args.repeats):
+        warm_cache = None
+        for mode in args.modes.split(","):
+            if mode not in ("cold-parallel", "cold-serial", "warm"):
+                raise SystemExit(f"unknown mode {mode!r}; accepted: cold-parallel, cold-serial, warm")
+            if mode == "warm":
+                if warm_cache is None:
+                    raise SystemExit("mode warm needs a cold mode before it (it reuses that cache)")
+                cache = warm_cache
+            else:
+                cache = tempfile.mkdtemp(prefix="copl_xla_cache_")
+                warm_cache = cache
+            overrides = [o for o in args.overrides.split(",") if o]
+            rows.setdefault(mode, []).append(measure(args.env, cache, mode != "cold-serial", overrides))
+            print(mode, rows[mode][-1], flush=True)
+    phases = ("imports", "trainer", "compile", "init", "first_update")
+    lines = [f"# Startup: command to first update (env={args.env}, default config)", "",
+             f"Machine: {machine()}. Command: `python benchmarks/bench_startup.py --env {args.env} --modes "
+             f"{args.modes} --repeats {args.repeats}" + (f" --overrides {args.overrides}" if args.overrides else "")
+             + "`", "",
+             "Seconds since the process was spawned at the end of each phase (median over repeats); compile per "
+             "program in brackets.", "",
+             "| mode | imports | + Trainer built | + compiled | + init ran | + first update | compile: chunk, init |",
+             "|---|---|---|---|---|---|---|"]
+    for mode, rs in rows.items():
+        med = {p: statistics.median(r["marks"][p] for r in rs) for p in phases}
+        comp = rs[-1]["compile_s"]
+        lines.append(f"| {mode} | " + " | ".join(f"{med[p]:.1f}" for p in phases)
+                     + f" | {comp.get('chunk', float('nan')):.1f}, {comp.get('init', float('nan')):.1f} |")
+    lines += ["", "Goal (issue 6): at most 60 s from the command to the first update.", ""]
+    md = "\n".join(lines)
+    print(md)
+    write_results("startup", {"machine": machine(), "args": vars(args), "rows": rows}, md)
+
+
+if __name__ == "__main__":
+    main()
