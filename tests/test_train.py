@@ -88,6 +88,17 @@ def test_same_seed_gives_identical_metrics(tiny_trainer):
     assert np.isfinite(np.asarray(ma["loss"])).all()
 
 
+def test_two_seeds_train_side_by_side_in_one_program(tiny_trainer, tmp_path):
+    trainer = Trainer(tiny_config(tmp_path, "seeds=2"), grounding_params=tiny_trainer.grounder.params)
+    # the init once hung here on 2 cores (a vmapped orthogonal init is a batched QR; see Trainer.__init__)
+    runner, metrics = trainer.chunk(trainer.init_seeds())
+    loss = np.asarray(metrics["loss"])
+    assert loss.shape == (2, 1) and np.isfinite(loss).all() and loss[0, 0] != loss[1, 0]
+    _, single = tiny_trainer.chunk(tiny_trainer.init_seeds())  # seed 0 alone: the same keys, so the same update
+    for k in ("return_mean", "value_target_mean", "episodes"):
+        np.testing.assert_allclose(np.asarray(metrics[k])[0], np.asarray(single[k])[0], rtol=1e-4, err_msg=k)
+
+
 def test_rollout_rewards_and_shapes(tiny_trainer):
     runner = tiny_trainer.init_seeds()
     one = jax.tree.map(lambda x: x[0], runner)

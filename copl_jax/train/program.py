@@ -72,7 +72,10 @@ class Trainer:
         self.novelty_optimizer = optax.adam(NOVELTY_LR)
         self.stepper = self.make_stepper(self.env_params, self.grounder)
         self._chunk_jit = jax.jit(jax.vmap(self.chunk_one), donate_argnums=0)
-        self._init_jit = jax.jit(jax.vmap(self.init_one))
+        # lax.map, not vmap, over seeds: a vmapped orthogonal init is a batched QR, which jaxlib's CPU LAPACK
+        # kernel splits over XLA's intra-op thread pool from inside that pool; with 2 cores the pool's threads
+        # both wait on their own subtasks and the program never finishes (seen with seeds=2 on this machine).
+        self._init_jit = jax.jit(lambda keys: jax.lax.map(self.init_one, keys))
         self._chunk, self._init = self._chunk_jit, self._init_jit  # replaced by executables in compile()
 
     def make_stepper(self, env_params, grounder) -> Stepper:
