@@ -1,6 +1,6 @@
 """Every method, reward and grounding option of the trainer runs: two PPO updates of each combination below on a
-tiny configuration (8 x 12 frames, a random one-block grounding model, 4 envs x 10 steps), checked for finite
-losses and rewards in range. Not a learning result: it proves the options compose, which the unit tests cover for
+tiny configuration (8 x 12 frames, a random one-block grounding model, 8 envs x 10 steps), checked for finite
+losses and intrinsic rewards. Not a learning result: it proves the options compose, which the unit tests cover for
 only a few of them (each combination is its own XLA program, too slow to compile in the test suite).
 
     python experiments/option_matrix.py [--only 0,3]
@@ -61,7 +61,7 @@ def main():
     gparams = init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING)
     lines = ["# Option matrix: every trainer option composes (tiny config, 2 updates each)", "",
              f"Command: `python experiments/option_matrix.py`; tiny overrides: `{' '.join(TINY)}`; random one-block "
-             "grounding model (8 x 12 frames), so rewards are not meaningful, only finite and in range.", "",
+             "grounding model (8 x 12 frames), so rewards are not meaningful, only finite.", "",
              "| overrides | metric rows (updates x seeds) | finite | PPO loss per row | intrinsic reward per step | "
              "wall s (compile included) |", "|---|---|---|---|---|---|"]
     ok = True
