@@ -23,10 +23,13 @@ def _round_steps(num_envs: int, num_steps: int, chunk_length: int = 10, minibatc
     return steps
 
 
+def _config(num_envs: int, num_steps: int):
+    return run_config(["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={num_steps}", "progress=false"])
+
+
 @functools.lru_cache(maxsize=8)
 def _trainer(num_envs: int, num_steps: int) -> tuple[Trainer, object]:
-    cfg = run_config(["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={num_steps}", "progress=false"])
-    trainer = Trainer(cfg)
+    trainer = Trainer(_config(num_envs, num_steps))
     runner = jax.tree.map(lambda x: x[0], trainer.init_seeds())
     return trainer, runner
 
@@ -54,8 +57,7 @@ def bench_flops(num_envs: int = 32, num_steps: int = 120) -> dict:
     (loops, no matmuls) and the optimiser (per parameter, not per step)."""
     from copl_jax.train.rollout import ground
 
-    cfg = run_config(["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={_round_steps(num_envs, num_steps)}",
-                      "progress=false"])
+    cfg = _config(num_envs, _round_steps(num_envs, num_steps))
     trainer = Trainer(cfg)
     runner = trainer.abstract_runner()  # shapes are all a FLOP count needs: nothing runs
     runner = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), runner)  # one seed
