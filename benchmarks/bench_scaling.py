@@ -177,6 +177,9 @@ def main():
     parser.add_argument("--min-steps", type=int, default=4)
     parser.add_argument("--max-steps", type=int, default=256)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--compile-workers", type=int, default=1,
+                        help="XLA-compile this many programs at a time (threads): a faster suite, but each compile "
+                             "time is then measured beside the others'")
     parser.add_argument("--min-call-s", type=float, default=0.0)
     parser.add_argument("--memory", choices=("xla", "rss"), default="xla")
     parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
@@ -195,7 +198,7 @@ def main():
             if spec not in built:  # the default point is built (traced) once and shared by the groups
                 built[spec] = build(spec, args)
             fns[label] = built[spec]
-        rows = interleaved_compiled(fns, args.repeats, args.min_call_s)
+        rows = interleaved_compiled(fns, args.repeats, args.min_call_s, args.compile_workers)
         for label, spec in g.items():  # a program shared with an earlier group: keep its first compile figures
             if spec in first_compile:
                 rows[label].update(first_compile[spec], shared_with_earlier_group=True)

@@ -243,6 +243,9 @@ def main():
     parser.add_argument("--min-steps", type=int, default=4, help="shortest scan per call")
     parser.add_argument("--max-steps", type=int, default=256, help="longest scan per call")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--compile-workers", type=int, default=1,
+                        help="XLA-compile this many programs at a time (threads): a faster suite, but each compile "
+                             "time is then measured beside the others'")
     parser.add_argument("--min-call-s", type=float, default=0.0,
                         help="repeat a call within one timed run until it lasts this long (fast accelerators)")
     parser.add_argument("--memory", choices=("xla", "rss"), default="xla",
@@ -272,7 +275,7 @@ def main():
             skipped.append(label)
         else:
             fns[label] = built
-    rows = interleaved_compiled(fns, args.repeats, args.min_call_s)
+    rows = interleaved_compiled(fns, args.repeats, args.min_call_s, args.compile_workers)
     if args.memory == "rss":
         for label in fns:
             rows[label]["subprocess"] = memory_in_subprocess(__file__, label, child_args(args))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import json
 import math
 import os
@@ -10,6 +11,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -96,12 +98,16 @@ def uniform_multidiscrete(dims):
 # Ahead-of-time compiled timing, XLA's cost and memory analyses, peak memory. Used by bench_stages, bench_roofline
 # and bench_scaling; device-agnostic (CPU or GPU).
 
-_CACHE_HITS = [0]
+_CACHE_HITS = threading.local()  # per thread: interleaved_compiled may compile several programs at once
+
+
+def _cache_hits() -> int:
+    return getattr(_CACHE_HITS, "n", 0)
 
 
 def _count_cache_hits(name, **_):
     if name == "/jax/compilation_cache/cache_hits":
-        _CACHE_HITS[0] += 1
+        _CACHE_HITS.n = _cache_hits() + 1
 
 
 try:  # run_all.py may switch on jax's persistent compilation cache; say where a compile time is a cache hit
@@ -117,11 +123,17 @@ def compile_timed(fn, *args):
     Calling ``compiled(*args)`` afterwards runs exactly that executable (no second trace or compile)."""
     t0 = time.perf_counter()
     lowered = fn.lower(*args)
-    t1 = time.perf_counter()
-    hits = _CACHE_HITS[0]
+    compiled, times = _compile_lowered(lowered)
+    return compiled, dict(times, lower_s=time.perf_counter() - t0 - times["compile_s"])
+
+
+def _compile_lowered(lowered):
+    """XLA-compile a lowered program: (compiled, {"compile_s", "cache_hit"}). Safe to call from worker threads:
+    XLA compiles without the GIL, and cache hits are counted per thread."""
+    hits = _cache_hits()
+    t0 = time.perf_counter()
     compiled = lowered.compile()
-    t2 = time.perf_counter()
-    return compiled, {"lower_s": t1 - t0, "compile_s": t2 - t1, "cache_hit": _CACHE_HITS[0] > hits}
+    return compiled, {"compile_s": time.perf_counter() - t0, "cache_hit": _cache_hits() > hits}
 
 
 def compile_note(r: dict) -> str:
@@ -211,26 +223,37 @@ def print_child_result(result: dict) -> None:
     print("CHILD_RESULT " + json.dumps(result), flush=True)
 
 
-def interleaved_compiled(fns: dict, repeats: int = 3, min_call_s: float = 0.0) -> dict:
+def interleaved_compiled(fns: dict, repeats: int = 3, min_call_s: float = 0.0, compile_workers: int = 1) -> dict:
     """Like ``interleaved_rates`` but ahead-of-time: ``fns`` maps label -> (jitted fn, args_fn, units per call),
     where ``args_fn(i)`` gives the arguments for call ``i`` (e.g. a fresh PRNG key) and "units" are env steps or
-    frames. Each fn is compiled (trace, lower, XLA compile timed apart) and run once; then all are timed in turn
-    ``repeats`` times (A B C A B C ...) so a busy machine slows all of them alike. With ``min_call_s`` a timed
-    measurement repeats the call until it lasts about that long (useful on fast accelerators).
+    frames. Each fn is traced and lowered (timed), XLA-compiled (timed apart; ``compile_workers`` programs at a
+    time in threads, since XLA compiles without the GIL: faster in all, but each program's compile time is then
+    measured beside the others) and run once; then all are timed in turn ``repeats`` times (A B C A B C ...) so a
+    busy machine slows all of them alike. With ``min_call_s`` a timed measurement repeats the call until it lasts
+    about that long (useful on fast accelerators).
 
-    Returns per label: ``rate`` (median units/s), ``runs``, ``lower_s``, ``compile_s``, ``first_call_s`` (trace
-    + compile + first run: the wait before the first result), ``calls_per_run``, ``flops``, ``xla_memory``."""
-    out, compiled_fns = {}, {}
+    Returns per label: ``rate`` (median units/s), ``runs``, ``lower_s``, ``compile_s``, ``compile_workers``,
+    ``first_call_s`` (trace + compile + first run: the wait before the first result; with several workers, the
+    compile wait is the program's own), ``calls_per_run``, ``flops``, ``xla_memory``."""
+    lowered, lower_s = {}, {}
     for label, (fn, args_fn, units) in fns.items():
         t0 = time.perf_counter()
-        compiled, times = compile_timed(fn, *args_fn(0))
+        lowered[label] = fn.lower(*args_fn(0))
+        lower_s[label] = time.perf_counter() - t0
+    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, compile_workers)) as pool:
+        futures = {label: pool.submit(_compile_lowered, low) for label, low in lowered.items()}
+        compiled_times = {label: f.result() for label, f in futures.items()}
+    out, compiled_fns = {}, {}
+    for label, (fn, args_fn, units) in fns.items():
+        compiled, times = compiled_times[label]
         t1 = time.perf_counter()
         jax.block_until_ready(compiled(*args_fn(0)))
         first_run = time.perf_counter() - t1
         compiled_fns[label] = compiled
         calls = max(1, math.ceil(min_call_s / max(first_run, 1e-6))) if min_call_s else 1
-        out[label] = dict(times, first_call_s=time.perf_counter() - t0, first_run_s=first_run, runs=[],
-                          calls_per_run=calls, units_per_call=units, flops=xla_flops(compiled),
+        out[label] = dict(times, lower_s=lower_s[label], compile_workers=compile_workers,
+                          first_call_s=lower_s[label] + times["compile_s"] + first_run, first_run_s=first_run,
+                          runs=[], calls_per_run=calls, units_per_call=units, flops=xla_flops(compiled),
                           xla_memory=xla_memory(compiled))
     for r in range(repeats):
         for label, (fn, args_fn, units) in fns.items():

@@ -6,12 +6,16 @@ and collect their Markdown into benchmarks/results/summary.md under the machine 
     python benchmarks/run_all.py --only stages,roofline --results /tmp/r
 
 Each script runs in its own process, one after the other (timings never overlap), with its log in
-``results/logs/``. The scripts share one fresh persistent XLA compilation cache for the run (``--no-cache`` turns
-it off): bench_stages.py runs first and compiles everything cold, so its compile times are honest; programs that
-later scripts share with it (Craftax at 64 envs, the world and world + render at 64 envs, 1x) are then cache hits,
-marked "(cached)" in the tables of the scripts that report compile times apart. Nothing here is CPU-specific: on a
-GPU the same command runs the same suite (GPU memory preallocation is switched off so that peak-memory figures
-mean something and a child can measure memory beside its parent).
+``results/logs/``. The scripts share a persistent XLA compilation cache (``--cache-dir``, kept between runs;
+``--cold`` empties it first, ``--no-cache`` turns it off). The suite compiles about 40 programs, and on the 2-core
+machine compiling them cold takes longer than all the timing together (bench_stages alone: 22 programs, ~13 min),
+so only a run with a warm cache fits the 15-minute goal; the summary says which kind of run it was. Compile times
+marked "(cached)" are cache hits; the honest cold figures come from a ``--cold`` run and from bench_startup.py
+(which always uses its own caches: command to first update, cold and warm). bench_stages and bench_scaling compile
+``COMPILE_WORKERS`` programs at a time in threads (XLA compiles without the GIL), which shortens a cold run but
+measures each compile beside another one. Nothing here is CPU-specific: on a GPU the same command runs the same
+suite (GPU memory preallocation is switched off so that peak-memory figures mean something and a child can
+measure memory beside its parent).
 """
 
 from __future__ import annotations
@@ -29,11 +33,14 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+DEFAULT_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "copl_jax" / "bench_xla"
+COMPILE_WORKERS = str(min(4, os.cpu_count() or 1))
 
 # name -> (script, arguments for the suite, arguments for --quick, result file stem). The order matters: bench_stages
 # first (cold compiles), and scan lengths at 64 envs aligned (16 steps) so later scripts reuse its programs.
 SUITE = {
-    "stages": ("bench_stages.py", ["--envs", "1,8,64,256", "--env-steps", "1024", "--repeats", "3"],
+    "stages": ("bench_stages.py", ["--envs", "1,8,64,256", "--env-steps", "1024", "--repeats", "3",
+                                   "--compile-workers", COMPILE_WORKERS],
                ["--envs", "2,8", "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "stages"),
     "roofline": ("bench_roofline.py", ["--repeats", "5", "--calls", "4"],
                  ["--repeats", "1", "--calls", "1", "--matmul", "512", "--matmul-calls", "1", "--batch", "8",
@@ -46,8 +53,8 @@ SUITE = {
                ["--envs", "4", "--frames", "1", "--repeats", "1", "--no-craftax"], "render"),
     "scaling": ("bench_scaling.py", ["--factors", "envs,resolution,vit,world", "--stage", "render", "--envs",
                                      "64,256,1024", "--resolutions", "1x,2x,4x", "--world-sizes", "64,128",
-                                     "--vits", "64x2,128x3,96x6,96x3/p8,96x3@56x92,96x3@80x128,80x128/p8",
-                                     "--env-steps", "1024", "--repeats", "3"],
+                                     "--vits", "64x2,128x3,96x6,96x3/p8,80x128/p8", "--env-steps", "1024",
+                                     "--repeats", "3", "--compile-workers", COMPILE_WORKERS],
                 ["--factors", "envs,vit", "--stage", "world", "--envs", "8,16", "--vits", "64x2", "--vit-batch", "4",
                  "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "scaling"),
     # its own caches (cold = empty), so its place in the order does not matter
@@ -119,6 +126,9 @@ def main():
                                                         "/tmp/copl_bench_quick with --quick)")
     parser.add_argument("--only", default=None, help=f"comma-separated subset of {','.join(SUITE)}")
     parser.add_argument("--skip", default="", help="comma-separated scripts to leave out")
+    parser.add_argument("--cache-dir", default=str(DEFAULT_CACHE),
+                        help="persistent XLA compilation cache shared by the scripts and kept between runs")
+    parser.add_argument("--cold", action="store_true", help="empty the cache first: every program compiles cold")
     parser.add_argument("--no-cache", action="store_true", help="no shared persistent compilation cache")
     parser.add_argument("--timeout-min", type=float, default=30.0, help="per script")
     args = parser.parse_args()
@@ -133,16 +143,23 @@ def main():
 
     env = dict(os.environ, COPL_BENCH_RESULTS=str(results), PYTHONUNBUFFERED="1")
     env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-    cache = None
+    cache_state = "no compilation cache"
     if not args.no_cache:
-        cache = tempfile.mkdtemp(prefix="copl_bench_xla_cache_")
-        env.update(JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1",
+        cache = Path(tempfile.mkdtemp(prefix="copl_bench_xla_quick_") if args.quick else args.cache_dir)
+        if args.cold:
+            shutil.rmtree(cache, ignore_errors=True)
+        cache.mkdir(parents=True, exist_ok=True)
+        entries = sum(1 for _ in cache.iterdir())
+        cache_state = (f"XLA cache warm ({entries} entries in {cache} at the start)" if entries else
+                       f"XLA cache cold (empty {cache} at the start)")
+        env.update(JAX_COMPILATION_CACHE_DIR=str(cache), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1",
                    JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
     started = datetime.datetime.now(datetime.timezone.utc)
     t_all = time.perf_counter()
     machine = machine_line(env)
     print(f"Machine: {machine}", flush=True)
     status = {}
+    print(cache_state, flush=True)
     try:
         for name in names:
             script, full, quick, _ = SUITE[name]
@@ -159,13 +176,13 @@ def main():
             print(f"   {'ok' if rc == 0 else f'FAILED ({rc})'} in {status[name][1]:.0f} s "
                   f"(log: {results / 'logs' / f'{name}.log'})", flush=True)
     finally:
-        if cache:
+        if args.quick and not args.no_cache:
             shutil.rmtree(cache, ignore_errors=True)
     total = time.perf_counter() - t_all
 
     lines = ["# Benchmark summary", "", f"Machine: {machine}.", "",
              f"`python benchmarks/run_all.py{' --quick' if args.quick else ''}` started {started:%Y-%m-%d %H:%M} UTC, "
-             f"took {total / 60:.1f} min (goal: under 15 min on the 2-core machine).", ""]
+             f"took {total / 60:.1f} min (goal: under 15 min on the 2-core machine); {cache_state}.", ""]
     lines += headline(results)
     lines += ["", "| script | status | seconds | command |", "|---|---|---|---|"]
     for name, (rc, secs, cmd) in status.items():

@@ -27,7 +27,7 @@ TINY = clip.GroundingConfig(
 def tiny_cfg(out, **kw) -> pretrain.PretrainConfig:
     base = dict(steps=4, batch=4, lr=1e-2, warmup=1, video_every=0, pool_size=1, world_size=32, biomes="plains",
                 out=str(out), ckpt_every=2, log_every=1, templates_per_word=1, explain_weight=1.0,
-                expand_weight=1.0, sparsity_weight=1.0)
+                expand_weight=1.0, sparsity_weight=1.0, region_weight=1.0, regions=1)  # a 2 x 3 patch grid
     return pretrain.PretrainConfig(**{**base, **kw})
 
 
@@ -53,8 +53,9 @@ def _caption_words(tokens: np.ndarray) -> set[str]:
     return found
 
 
-def test_captions_and_labels_agree_with_seg(tiny_worlds):
-    scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 32))(jax.random.PRNGKey(3))
+@pytest.mark.parametrize("views", [{}, {"aerial_prob": 0.5, "zoom_fraction": 0.5}], ids=["eye-height", "mixed"])
+def test_captions_and_labels_agree_with_seg(tiny_worlds, views):
+    scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 32, **views))(jax.random.PRNGKey(3))
     seg = np.asarray(scenes.seg)
     counts = np.stack([np.bincount(data.CLASS_TO_WORD[s.ravel()], minlength=data.NUM_WORDS) for s in seg])
     np.testing.assert_array_equal(np.asarray(scenes.labels), counts >= 8)  # half a 4-px patch
@@ -67,6 +68,60 @@ def test_captions_and_labels_agree_with_seg(tiny_worlds):
         assert len(named) <= data.MAX_CAPTION_WORDS
         animals += bool(named & set(evaluate.ANIMALS))
     assert animals > 0  # the scenes put animals in view
+
+
+def test_aerial_camera_clears_the_trees_around_it_and_looks_down():
+    blocks = np.zeros((16, 24, 16), np.uint8)
+    blocks[:, :5] = 3  # ground: y 0-4 solid, feet at y = 5
+    blocks[6, 5:10, 6] = 9  # a trunk up to y = 9 beside the first column
+    for (x, z), top in (((7.5, 7.5), 10.0), ((12.5, 12.5), 5.0 + 1.62)):
+        for seed in range(8):
+            eye, pitch = data.aerial_eye(jax.random.PRNGKey(seed), jax.numpy.asarray(blocks),
+                                         jax.numpy.array([x, 5.0, z]))
+            eye, pitch = np.asarray(eye), float(pitch)
+            assert (eye[0], eye[2]) == (x, z)
+            assert top + data.AERIAL_HEIGHT[0] - 1e-5 <= eye[1] <= top + data.AERIAL_HEIGHT[1] + 1e-5
+            assert data.AERIAL_PITCH[0] <= pitch <= data.AERIAL_PITCH[1]
+    low_ceiling = jax.numpy.asarray(blocks[:, :12])  # the eye stays inside the world
+    eye, _ = data.aerial_eye(jax.random.PRNGKey(0), low_ceiling, jax.numpy.array([7.5, 5.0, 7.5]))
+    assert float(eye[1]) <= 11.5
+
+
+def test_aerial_and_zoomed_views_change_what_the_scenes_show(tiny_worlds):
+    def label_rate(word, **views):
+        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, **views))(jax.random.PRNGKey(7))
+        return float(np.asarray(scenes.labels)[:, data.VOCAB_WORDS.index(word)].mean())
+
+    # an eye-height camera nearly always shows sky; one looking down from above the trees mostly does not
+    assert label_rate("sky") > 0.9
+    assert label_rate("sky", aerial_prob=1.0) < 0.5 * label_rate("sky")
+    # the zoomed camera sees a smaller piece of the world: fewer kinds of thing per frame
+    def kinds(**views):
+        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, **views))(jax.random.PRNGKey(7))
+        return float(np.asarray(scenes.labels).sum(-1).mean())
+    assert kinds(zoom_fraction=1.0) < kinds()
+    with pytest.raises(ValueError, match="zoom_fraction=1.5"):
+        data.sample_scenes(jax.random.PRNGKey(0), tiny_worlds, 4, zoom_fraction=1.5)
+    with pytest.raises(ValueError, match="aerial_prob=-0.1"):
+        pretrain.PretrainConfig(aerial_prob=-0.1)
+
+
+def test_region_split_gives_each_crop_its_own_patches_and_labels():
+    b, hp, wp, d, patch = 2, 4, 6, 3, 2
+    emb = np.arange(b * hp * wp * d, dtype=np.float32).reshape(b, hp, wp, d)
+    seg = np.full((b, hp * patch, wp * patch), data.CLASS_TO_WORD.tolist().index(data.VOCAB_WORDS.index("grass")),
+                  np.int32)
+    cow = data.CLASS_TO_WORD.tolist().index(data.VOCAB_WORDS.index("cow"))
+    seg[1, 5:8, 7:10] = cow  # 9 pixels of cow in frame 1's bottom-right crop (rows 4-7, columns 6-11)
+    crops, labels, known = pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, 2)
+    assert crops.shape == (b * 4, 2, 3, d) and labels.shape == (b * 4, data.NUM_WORDS)
+    np.testing.assert_array_equal(np.asarray(crops[5]), emb[1, :2, 3:])  # frame 1, crop (0, 1)
+    np.testing.assert_array_equal(np.asarray(crops[7]), emb[1, 2:, 3:])
+    cow_word = data.VOCAB_WORDS.index("cow")
+    assert np.asarray(labels)[:, cow_word].tolist() == [False] * 7 + [True]
+    assert np.asarray(known)[:, cow_word].all()
+    with pytest.raises(ValueError, match="regions=4"):
+        pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, 4)
 
 
 def test_caption_lists_words_in_priority_order():

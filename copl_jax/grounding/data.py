@@ -83,6 +83,14 @@ PITCHES = (-30.0, 0.0, 30.0)
 PITCH_PROBS = (0.2, 0.6, 0.2)
 FREE_PITCH_PROB = 0.2  # else a pitch anywhere in +-FREE_PITCH
 FREE_PITCH = 40.0
+# Views that break the co-occurrences a camera at eye height nearly always shows (leaves with sky in a forest,
+# water with sky, sand with water at a bank), which image-level labels alone cannot pull apart: an *aerial* camera
+# raised above the tree tops and looking down (canopy, water and beach with no sky), and a *zoomed* camera with a
+# narrow field of view (one kind of stuff fills the frame; small animals cover whole patches). Pretraining mixes
+# them in (``PretrainConfig.aerial_prob``, ``zoom_fraction``); evaluation keeps the plain eye-height camera.
+AERIAL_HEIGHT = (2.0, 8.0)  # blocks above the highest block around the column (clipped below the world's top)
+AERIAL_PITCH = (45.0, 85.0)  # degrees, looking down (positive pitch looks down, as in Minecraft)
+ZOOM_FOV = 30.0  # vertical field of view of the zoomed camera, degrees (the default camera: 70)
 
 
 def _word_tokens(word: str) -> list[int]:
@@ -264,10 +272,27 @@ def _place_on_ground(key, worlds: SceneWorlds, world, agent_pos, yaw, n, distanc
     return jnp.stack([x, y, z], -1), worlds.spawnable[world, ix, iz]
 
 
-def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds) -> tuple:
+def aerial_eye(key: chex.PRNGKey, blocks: chex.Array, feet: chex.Array) -> tuple[chex.Array, chex.Array]:
+    """An aerial camera above the column at ``feet``: (eye float32[3], pitch float32[]), the eye
+    ``AERIAL_HEIGHT`` blocks above the highest non-air block of the 3 x 3 columns around it (never inside a tree)
+    and below the world's top, looking down at ``AERIAL_PITCH``."""
+    k_height, k_pitch = jax.random.split(key)
+    size_x, size_y, size_z = blocks.shape
+    ix = jnp.clip(jnp.floor(feet[0]).astype(jnp.int32) - 1, 0, size_x - 3)
+    iz = jnp.clip(jnp.floor(feet[2]).astype(jnp.int32) - 1, 0, size_z - 3)
+    around = jax.lax.dynamic_slice(blocks, (ix, 0, iz), (3, size_y, 3))
+    top = jnp.max(jnp.where(around != 0, jnp.arange(1, size_y + 1)[None, :, None], 0))  # air is block 0
+    height = jax.random.uniform(k_height, (), minval=AERIAL_HEIGHT[0], maxval=AERIAL_HEIGHT[1])
+    eye_y = jnp.minimum(jnp.maximum(top, feet[1] + EYE_HEIGHT) + height, size_y - 0.5)
+    pitch = jax.random.uniform(k_pitch, (), minval=AERIAL_PITCH[0], maxval=AERIAL_PITCH[1])
+    return jnp.array([feet[0], eye_y, feet[2]], jnp.float32), pitch
+
+
+def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: float = 0.0) -> tuple:
     """A random scene: (blocks uint8[X, Y, Z], mobs, drops, eye float32[3], yaw, pitch, world index) ready for
-    ``render_view``."""
-    k_pose, k_kind, k_alive, k_mobpos, k_heading, k_drop, k_dropitem, k_droppos = jax.random.split(key, 8)
+    ``render_view``; with probability ``aerial_prob`` the camera is aerial (``aerial_eye``)."""
+    k_pose, k_kind, k_alive, k_mobpos, k_heading, k_drop, k_dropitem, k_droppos, k_aerial, k_use_aerial = (
+        jax.random.split(key, 10))
     world, pos, yaw, pitch = sample_pose(k_pose, worlds)
     kind = jax.random.randint(k_kind, (MOB_SLOTS,), 0, NUM_MOB_KINDS)
     mob_pos, mob_ok = _place_on_ground(k_mobpos, worlds, world, pos, yaw, MOB_SLOTS, MOB_DISTANCE,
@@ -288,24 +313,42 @@ def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds) -> tuple:
         alive=(jax.random.uniform(k_drop, (DROP_SLOTS,)) < DROP_PROB) & drop_ok,
     )
     eye = pos + jnp.array([0.0, EYE_HEIGHT, 0.0], jnp.float32)
-    return worlds.blocks[world], mobs, drops, eye, yaw, pitch, world
+    blocks = worlds.blocks[world]
+    if aerial_prob > 0.0:
+        up_eye, up_pitch = aerial_eye(k_aerial, blocks, pos)
+        aerial = jax.random.uniform(k_use_aerial) < aerial_prob
+        eye, pitch = jnp.where(aerial, up_eye, eye), jnp.where(aerial, up_pitch, pitch)
+    return blocks, mobs, drops, eye, yaw, pitch, world
 
 
-def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int) -> Scenes:
-    """One rendered, labelled and captioned random scene (unbatched fields of ``Scenes``)."""
+def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob: float = 0.0,
+                 vertical_fov: float | None = None) -> Scenes:
+    """One rendered, labelled and captioned random scene (unbatched fields of ``Scenes``); ``vertical_fov``
+    defaults to the worlds' camera."""
     k_scene, k_caption = jax.random.split(key)
-    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds)
+    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds, aerial_prob)
     frame = render_view(blocks, mobs, drops, eye, yaw, pitch, image_height=worlds.image_height,
-                        image_width=worlds.image_width, vertical_fov=worlds.vertical_fov,
+                        image_width=worlds.image_width, vertical_fov=vertical_fov or worlds.vertical_fov,
                         view_distance=worlds.view_distance)
     labels, known = word_labels(frame.seg, patch)
     return Scenes(frame.rgb, frame.seg, labels, known, caption_tokens(k_caption, labels), worlds.biome[world])
 
 
-def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int = 4) -> Scenes:
+def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int = 4, aerial_prob: float = 0.0,
+                  zoom_fraction: float = 0.0) -> Scenes:
     """``batch`` scenes: rgb uint8[B, H, W, 3], seg int32[B, H, W], labels/known bool[B, NUM_WORDS],
-    tokens int32[B, CONTEXT_LENGTH], biome int32[B]."""
-    return jax.vmap(lambda k: sample_scene(k, worlds, patch))(jax.random.split(key, batch))
+    tokens int32[B, CONTEXT_LENGTH], biome int32[B].
+
+    The defaults give the plain eye-height camera (what evaluation uses). ``aerial_prob``: each scene's camera is
+    aerial with this chance; ``zoom_fraction``: the last ``round(zoom_fraction * batch)`` scenes are rendered with
+    the ``ZOOM_FOV`` camera (a second, static field of view, hence a fixed count)."""
+    if not 0.0 <= aerial_prob <= 1.0 or not 0.0 <= zoom_fraction <= 1.0:
+        raise ValueError(f"aerial_prob={aerial_prob}, zoom_fraction={zoom_fraction}: both must lie in [0, 1]")
+    zoomed = int(round(zoom_fraction * batch))
+    keys = jax.random.split(key, batch)
+    parts = [jax.vmap(lambda k: sample_scene(k, worlds, patch, aerial_prob, fov))(ks)
+             for ks, fov in ((keys[:batch - zoomed], None), (keys[batch - zoomed:], ZOOM_FOV)) if ks.shape[0]]
+    return jax.tree.map(lambda *x: jnp.concatenate(x), *parts)
 
 
 # ------------------------------------------------------------------------------------------------------ clips

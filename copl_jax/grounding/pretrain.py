@@ -73,6 +73,8 @@ class PretrainConfig:
     sparsity_weight: float = 0.0  # area prior on foreground words (see sparsity_loss)
     expand_weight: float = 0.0  # present stuff words claim their region, not one patch (see expand_loss)
     expand_sharpness: float = 10.0  # r of expand_loss's log-sum-exp pooling (0: mean, large: max)
+    region_weight: float = 0.0  # readout + explain losses on each region with its own labels (see region_split)
+    regions: int = 2  # region_split's grid: regions x regions crops of the patch grid
     video_weight: float = 0.5
     video_every: int = 4  # 0: no video term
     clips_per_task: int = 1  # expert clips per task set of data.CLIP_TASK_SETS on a video step
@@ -82,6 +84,8 @@ class PretrainConfig:
     pool_size: int = 16  # terrain worlds per biome
     world_size: int = 64  # columns along x and z (make's default)
     biomes: str = "plains,forest,flower_forest,river"  # comma-separated, the scene worlds' biomes
+    aerial_prob: float = 0.25  # scenes seen by a raised camera looking down (data.aerial_eye)
+    zoom_fraction: float = 0.25  # scenes rendered with the narrow data.ZOOM_FOV camera
     out: str = "runs/grounding"
     resume: bool = True
     ckpt_every: int = 100
@@ -94,6 +98,11 @@ class PretrainConfig:
     def __post_init__(self):
         if self.model not in GROUNDING_CONFIGS:
             raise ValueError(f"unknown model {self.model!r}; accepted: {', '.join(GROUNDING_CONFIGS)}")
+        if self.regions < 1:
+            raise ValueError(f"regions={self.regions}; accepted: an integer >= 1 that divides the patch grid")
+        for name in ("aerial_prob", "zoom_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name}={getattr(self, name)} is not a probability; accepted: 0 <= {name} <= 1")
 
 
 @struct.dataclass
@@ -227,6 +236,25 @@ def expand_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.A
     return jnp.sum(loss * sel) / jnp.maximum(sel.sum(), 1)
 
 
+def region_split(patch_emb: chex.Array, seg: chex.Array, patch: int, regions: int
+                 ) -> tuple[chex.Array, chex.Array, chex.Array]:
+    """Cut every frame into ``regions x regions`` crops of its patch grid, each with the labels it would have as a
+    picture of its own: (patch_emb float[B * R * R, Hp / R, Wp / R, D], labels, known bool[B * R * R, W]).
+
+    A crop's labels are image-level labels of a smaller picture (which words cover half a patch somewhere in it),
+    the same kind of label as the whole frame's, never a patch's; they break co-occurrences (a crop of a forest
+    frame below the horizon shows leaves without sky). The patches still come from one forward pass over the whole
+    frame, so they carry the frame's context, as at evaluation. patch_emb float[B, Hp, Wp, D], seg int32[B, H, W]."""
+    b, hp, wp, d = patch_emb.shape
+    if hp % regions or wp % regions:
+        raise ValueError(f"regions={regions} does not divide the {hp} x {wp} patch grid")
+    rh, rw = hp // regions, wp // regions
+    crops = patch_emb.reshape(b, regions, rh, regions, rw, d).transpose(0, 1, 3, 2, 4, 5)
+    seg_crops = seg.reshape(b, regions, rh * patch, regions, rw * patch).transpose(0, 1, 3, 2, 4)
+    labels, known = data.word_labels(seg_crops.reshape(-1, rh * patch, rw * patch), patch)
+    return crops.reshape(-1, rh, rw, d), labels, known
+
+
 @struct.dataclass
 class StepData:
     """What a training step needs besides the state, built once (all arrays; jit-constant)."""
@@ -238,8 +266,9 @@ class StepData:
 
 
 def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes, word_emb: chex.Array,
-                 expand_sharpness: float = 10.0) -> dict[str, chex.Array]:
+                 expand_sharpness: float = 10.0, regions: int = 2) -> dict[str, chex.Array]:
     image_emb, patch_emb = encode_frames(params, scenes.rgb)
+    crops, crop_labels, crop_known = region_split(patch_emb, scenes.seg, params.image.config.patch, regions)
     frame_video = encode_video(params, image_emb[:, None])
     text = encode_text(params, scenes.tokens)
     same = jnp.all(scenes.tokens[:, None] == scenes.tokens[None], axis=-1)
@@ -252,7 +281,9 @@ def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes
             "sparsity": sparsity_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
                                       jnp.asarray(data.IS_OBJECT)),
             "expand": expand_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
-                                  jnp.asarray(data.IS_STUFF), expand_sharpness)}
+                                  jnp.asarray(data.IS_STUFF), expand_sharpness),
+            "region": (readout_mil_loss(crops, word_emb, clamped_logit_scale(params), crop_labels, crop_known)
+                       + explain_loss(crops, word_emb, clamped_logit_scale(params), crop_labels, crop_known))}
 
 
 def video_loss(params: GroundingParams, rgb: chex.Array, caption: chex.Array, caption_tokens: chex.Array
@@ -270,7 +301,7 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     """One update; draws its own data from ``state.key``. ``with_video`` (static) adds the expert-clip term."""
     key, k_scene, k_words, k_clips = jax.random.split(state.key, 4)
     patch = state.params.image.config.patch
-    scenes = data.sample_scenes(k_scene, static.worlds, cfg.batch, patch)
+    scenes = data.sample_scenes(k_scene, static.worlds, cfg.batch, patch, cfg.aerial_prob, cfg.zoom_fraction)
     if with_video:
         clips, caption = data.sample_clips(k_clips, envs, static.clip_sources, cfg.clips_per_task,
                                            state.params.image.config.image_hw)
@@ -278,10 +309,11 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     def loss_fn(trainable):
         params, head = trainable
         word_emb = word_embeddings(params, k_words, static.word_tokens, cfg.templates_per_word)
-        terms = frame_losses(params, head, scenes, word_emb, cfg.expand_sharpness)
+        terms = frame_losses(params, head, scenes, word_emb, cfg.expand_sharpness, cfg.regions)
         total = (cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"]
                  + cfg.readout_weight * terms["readout"] + cfg.explain_weight * terms["explain"]
-                 + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"])
+                 + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"]
+                 + cfg.region_weight * terms["region"])
         if with_video:
             terms["video"] = video_loss(params, clips, caption, static.caption_tokens)
             total = total + cfg.video_weight * terms["video"]
@@ -443,7 +475,8 @@ def loss_names(cfg: PretrainConfig) -> str:
     """The loss terms a config trains with, e.g. "clip + mil + readout + explain"."""
     names = [n for n, w in (("clip", cfg.clip_weight), ("mil", cfg.mil_weight), ("readout", cfg.readout_weight),
                             ("explain", cfg.explain_weight), ("sparsity", cfg.sparsity_weight),
-                            ("expand", cfg.expand_weight)) if w]
+                            ("expand", cfg.expand_weight), (f"region {cfg.regions}x{cfg.regions}", cfg.region_weight))
+             if w]
     if cfg.video_every and cfg.video_weight:
         names.append(f"video (every {cfg.video_every}th step)")
     return " + ".join(names)
