@@ -215,7 +215,9 @@ def main():
     command = "python benchmarks/bench_scaling.py " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "measure_one")
     lines = ["# How cost grows", "", f"Machine: {machine()}. Command: `{command}`", "",
-             f"Median of {args.repeats} interleaved runs per group; each group is timed with its own default point."]
+             f"Median of {args.repeats} interleaved runs per group; each group is timed with its own default point."
+             + (f" Programs XLA-compiled {args.compile_workers} at a time (each compile time measured beside the "
+                "others)." if args.compile_workers > 1 else "")]
     titles = {"envs": "Env count", "resolution": "Resolution", "world": "World size",
               "vit": f"ViT width / depth (grounding forward alone, {args.vit_batch} frames a call, fresh weights)"}
     for factor, rows in results.items():

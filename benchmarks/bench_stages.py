@@ -287,13 +287,16 @@ def main():
         r["x_pixels"] = r["rate"] / pix if pix else None
 
     command = (f"python benchmarks/bench_stages.py --envs {args.envs} --stages {args.stages} --env-steps "
-               f"{args.env_steps} --repeats {args.repeats} --memory {args.memory}"
+               f"{args.env_steps} --repeats {args.repeats} --memory {args.memory} "
+               f"--compile-workers {args.compile_workers}"
                + (" --final-rgb" if args.final_rgb else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     lines = [
         f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",
         f"Machine: {machine()}. Command: `{command}`", "",
-        f"Median of {args.repeats} interleaved runs; Craftax baselines at {CRAFTAX_ENVS} envs in the same run.", "",
+        f"Median of {args.repeats} interleaved runs; Craftax baselines at {CRAFTAX_ENVS} envs in the same run."
+        + (f" Programs XLA-compiled {args.compile_workers} at a time (each compile time measured beside the others)."
+           if args.compile_workers > 1 else ""), "",
         f"| stage @ envs | env steps/s | x Craftax-Pixels | x Craftax-Symbolic | runs | compile s (trace+lower, XLA) "
         f"| first call s | {mem_head} |",
         "|---|---|---|---|---|---|---|---|"]
