@@ -283,7 +283,7 @@ def test_a_run_started_from_weights_carries_their_stages(tmp_path):
     parent = {"command": "python -m copl_jax.grounding.pretrain steps=8", "steps": 8, "wall_s_this_run": 10.0,
               "wall_s_with_setup": 12.0}
     pretrained.write_manifest(tmp_path, parent)
-    cfg = pretrain.PretrainConfig(init=str(tmp_path), explain_weight=2.0, video_every=0)
+    cfg = pretrain.PretrainConfig(init=str(tmp_path), explain_weight=2.0, region_weight=0.0, video_every=0)
     timing = {"wall_s_this_run": 5.0, "wall_s_with_setup": 6.5}
     lineage = pretrain._lineage(cfg, "python -m copl_jax.grounding.pretrain init=x", 3, timing)
     assert lineage["steps"] == 11

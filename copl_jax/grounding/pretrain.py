@@ -59,7 +59,7 @@ from copl_jax.grounding.vit import encode_image
 @dataclasses.dataclass(frozen=True)
 class PretrainConfig:
     model: str = "40x64/p4"  # a GROUNDING_CONFIGS name
-    steps: int = 1500
+    steps: int = 2500
     batch: int = 64  # scenes per step
     lr: float = 1e-3
     warmup: int = 100
@@ -69,11 +69,11 @@ class PretrainConfig:
     clip_weight: float = 1.0
     mil_weight: float = 1.0
     readout_weight: float = 1.0  # the MIL loss on the softmax readout itself (see readout_mil_loss)
-    explain_weight: float = 0.0  # every patch explained by a word of the image (see explain_loss)
+    explain_weight: float = 2.0  # every patch explained by a word of the image (see explain_loss)
     sparsity_weight: float = 0.0  # area prior on foreground words (see sparsity_loss)
     expand_weight: float = 0.0  # present stuff words claim their region, not one patch (see expand_loss)
     expand_sharpness: float = 10.0  # r of expand_loss's log-sum-exp pooling (0: mean, large: max)
-    region_weight: float = 0.0  # readout + explain losses on each region with its own labels (see region_split)
+    region_weight: float = 1.0  # readout + explain losses on each region with its own labels (see region_split)
     regions: int = 2  # region_split's grid: regions x regions crops of the patch grid
     video_weight: float = 0.5
     video_every: int = 4  # 0: no video term
