@@ -9,10 +9,12 @@ Stages (task set ``hunting``, random policy, auto-reset, everything in one jitte
              ``VoxelWorld.step``, which renders once per step (--final-rgb: also the pre-reset frame, twice)
   grounding  (c) + the grounding forward on every frame: ``clip.encode_frames`` (ViT + MaskCLIP readout + temporal
              model), ``task_confidence_maps`` for the env's task target, ``confidence.denoise``; shipped weights,
-             target embeddings computed once outside the step
+             target embeddings computed once outside the step; in slices of the trainer's ``GROUNDING_CHUNK`` envs
+             (``lax.map``), as the rollout runs it
   rollout    (d) + focal reward and policy forward: the full rollout          } hooks, from ``copl_jax.train``
   train      (e) the full training program (rollout + PPO update)            } when it exists (see ``HOOKS``)
   grounding-chunkN  experiment, not in the default list: (c) with the forward as ``lax.map`` over N-env slices
+             (grounding-chunk0: the whole batch in one forward)
 
 Each timed call runs about ``--env-steps`` env steps (scan length ``env_steps // envs``, clamped to
 [--min-steps, --max-steps]). Reported per configuration: median env steps/s over ``--repeats`` interleaved runs,
@@ -43,6 +45,7 @@ import jax.numpy as jnp  # noqa: E402
 from common import (child_measure, compile_note, memory_cell, craftax_rollout, interleaved_compiled,  # noqa: E402
                     key_args, machine, max_rss_bytes, memory_in_subprocess, print_child_result, random_rollout,
                     uniform_multidiscrete, write_results)
+from copl_jax.grounding.vit import VIT_CONFIGS  # noqa: E402
 from copl_jax.world import ACTION_DIMS, make  # noqa: E402
 
 TASK = "hunting"
@@ -110,13 +113,17 @@ def grounding_step_fn(gparams, words):
 
 
 def grounding_rollout(num_envs: int, num_steps: int, task: str = TASK, gparams=None, vit_config=None,
-                      pad_to=None, chunk: int = 0, **make_kw):
+                      pad_to=None, chunk: int | None = None, **make_kw):
     """(c) jitted (key) -> scalar: world + render + grounding forward on every frame.
 
     ``gparams`` defaults to the shipped weights (or fresh ones for ``vit_config``); ``pad_to`` (H, W) zero-pads
-    the rendered frame at the bottom/right for a ViT whose input size the render size does not divide; ``chunk``
-    > 0 runs the forward as ``lax.map`` over slices of ``chunk`` envs (an experiment: stage "grounding-chunkN")."""
+    the rendered frame at the bottom/right for a ViT whose input size the render size does not divide; the forward
+    runs as ``lax.map`` over slices of ``chunk`` envs (default: the trainer's ``GROUNDING_CHUNK``; 0 or a count
+    that does not divide ``num_envs``: the whole batch at once)."""
     from copl_jax.grounding import clip
+    from copl_jax.train.rollout import GROUNDING_CHUNK
+
+    chunk = GROUNDING_CHUNK if chunk is None else chunk
 
     env, params = _make(task, render=True, **make_kw)
     if gparams is None:
@@ -176,25 +183,40 @@ def _train_module():
         return None
 
 
+# --vit NAME: stages (c)-(e) with fresh (untrained) weights of that image tower instead of the shipped ones, for
+# the speed of a cheaper model before anyone pretrains it; set by main(): [config name, weights directory]
+FRESH_VIT: list = [None, None]
+
+
+def fresh_weights_dir(name: str) -> str:
+    """A temporary weights directory holding freshly initialised ``GROUNDING_CONFIGS[name]`` (speed only)."""
+    import tempfile
+
+    from copl_jax.grounding import clip
+    from copl_jax.grounding.pretrained import save_pretrained
+
+    directory = tempfile.mkdtemp(prefix="copl_fresh_vit_")
+    params = clip.init_grounding(jax.random.PRNGKey(0), clip.GROUNDING_CONFIGS[name])
+    save_pretrained(params, directory, {"command": f"bench_stages --vit {name} (fresh weights, speed only)"})
+    return directory
+
+
 def rollout_hook(num_envs: int, num_steps: int):
-    """(d) world + render + grounding + focal reward + policy forward (PPO-GRU acting), no update."""
+    """(d) world + render + grounding + focal reward + policy forward (PPO-GRU acting), no update: the trainer's
+    ``bench_rollout`` (default config: hunting, shipped grounding weights, focal reward)."""
     train = _train_module()
     if train is None or not hasattr(train, "bench_rollout"):
         return None
-    # TODO(trainer): expose ``copl_jax.train.bench_rollout(num_envs, num_steps) -> (fn, args_fn, env_steps)``
-    # with the default config (hunting task set, shipped grounding weights, focal reward, policy forward).
-    return train.bench_rollout(num_envs, num_steps)
+    return train.bench_rollout(num_envs, num_steps, FRESH_VIT[1])
 
 
 def train_hook(num_envs: int, num_steps: int):
-    """(e) the full training program: ``num_steps`` is the rollout length; one call = one or more PPO updates."""
+    """(e) the full training program: ``num_steps`` is the rollout length; one call = one PPO update (rollout scan
+    + GAE + PPO epochs), the trainer's ``bench_train``."""
     train = _train_module()
     if train is None or not hasattr(train, "bench_train"):
         return None
-    # TODO(trainer): expose ``copl_jax.train.bench_train(num_envs, rollout_len) -> (fn, args_fn, env_steps)``:
-    # fn = the jitted update (rollout scan + GAE + PPO epochs), args = (train state, key), env_steps = the env
-    # steps it consumes.
-    return train.bench_train(num_envs, num_steps)
+    return train.bench_train(num_envs, num_steps, FRESH_VIT[1])
 
 
 HOOKS = {"rollout": rollout_hook, "train": train_hook}
@@ -216,8 +238,12 @@ def build(label: str, args):
     steps = scan_steps(envs, args.env_steps, args.min_steps, args.max_steps)
     if stage in HOOKS:
         return HOOKS[stage](envs, steps)
+    vit = {"vit_config": VIT_CONFIGS[FRESH_VIT[0]]} if FRESH_VIT[0] else {}
     if stage.startswith("grounding-chunk"):
-        return grounding_rollout(envs, steps, chunk=int(stage[len("grounding-chunk"):])), key_args, envs * steps
+        chunk = int(stage[len("grounding-chunk"):])
+        return grounding_rollout(envs, steps, chunk=chunk, **vit), key_args, envs * steps
+    if stage == "grounding":
+        return grounding_rollout(envs, steps, **vit), key_args, envs * steps
     return BUILDERS[stage](envs, steps), key_args, envs * steps
 
 
@@ -254,9 +280,14 @@ def main():
     parser.add_argument("--final-rgb", action="store_true",
                         help="stages (b), (c): VoxelWorld.step(final_rgb=True), which also renders each pre-reset "
                              "frame (two renders a step; the library's behaviour before 2026-12-15)")
+    parser.add_argument("--vit", default=None, choices=sorted(VIT_CONFIGS),
+                        help="stages (c)-(e) with FRESH weights of this image tower (speed only, untrained); results "
+                             "go to stages_vit_<name>.{json,md}")
     parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     FINAL_RGB[0] = args.final_rgb
+    if args.vit:
+        FRESH_VIT[:] = [args.vit, fresh_weights_dir(args.vit)]
 
     if args.measure_one:  # child of --memory rss
         rss0 = max_rss_bytes()
@@ -289,7 +320,7 @@ def main():
     command = (f"python benchmarks/bench_stages.py --envs {args.envs} --stages {args.stages} --env-steps "
                f"{args.env_steps} --repeats {args.repeats} --memory {args.memory} "
                f"--compile-workers {args.compile_workers}"
-               + (" --final-rgb" if args.final_rgb else ""))
+               + (" --final-rgb" if args.final_rgb else "") + (f" --vit {args.vit}" if args.vit else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     lines = [
         f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",
@@ -297,6 +328,8 @@ def main():
         f"Median of {args.repeats} interleaved runs; Craftax baselines at {CRAFTAX_ENVS} envs in the same run."
         + (f" Programs XLA-compiled {args.compile_workers} at a time (each compile time measured beside the others)."
            if args.compile_workers > 1 else ""), "",
+        *([f"Stages (c)-(e) run FRESH, untrained weights of the `{args.vit}` image tower: speed figures only; "
+           "nothing here says how well that model grounds.", ""] if args.vit else []),
         f"| stage @ envs | env steps/s | x Craftax-Pixels | x Craftax-Symbolic | runs | compile s (trace+lower, XLA) "
         f"| first call s | {mem_head} |",
         "|---|---|---|---|---|---|---|---|"]
@@ -315,7 +348,8 @@ def main():
               "update; 256 envs within 8 GB.", ""]
     md = "\n".join(lines)
     print(md)
-    write_results("stages", {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped}, md)
+    stem = "stages" + (f"_vit_{args.vit.replace('/', '_')}" if args.vit else "")
+    write_results(stem, {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped}, md)
 
 
 if __name__ == "__main__":

@@ -37,23 +37,25 @@ DEFAULT_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) /
 COMPILE_WORKERS = str(min(4, os.cpu_count() or 1))
 
 # name -> (script, arguments for the suite, arguments for --quick, result file stem). The order matters: bench_stages
-# first (cold compiles), and scan lengths at 64 envs aligned (16 steps) so later scripts reuse its programs.
+# first (cold compiles), and scan lengths at 64 envs aligned (8 steps) so later scripts reuse its programs. 512 env
+# steps a call (8 steps at 64 envs; at least 4 steps, so 1,024 at 256 envs; the trainer's rollout rounds up to 10
+# steps): at 1,024 a warm suite took ~18 min (docs/performance.md).
 SUITE = {
-    "stages": ("bench_stages.py", ["--envs", "1,8,64,256", "--env-steps", "1024", "--repeats", "3",
+    "stages": ("bench_stages.py", ["--envs", "1,8,64,256", "--env-steps", "512", "--repeats", "3",
                                    "--compile-workers", COMPILE_WORKERS],
                ["--envs", "2,8", "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "stages"),
     "roofline": ("bench_roofline.py", ["--repeats", "5", "--calls", "4"],
                  ["--repeats", "1", "--calls", "1", "--matmul", "512", "--matmul-calls", "1", "--batch", "8",
                   "--big-batch", "0"], "roofline"),
-    "world": ("bench_world.py", ["--envs", "64", "--steps", "16", "--repeats", "3"],
+    "world": ("bench_world.py", ["--envs", "64", "--steps", "8", "--repeats", "3"],
               ["--envs", "64", "--steps", "2", "--repeats", "1", "--tasks", "hunting"], "world"),
-    "world_render": ("bench_world_render.py", ["--envs", "64", "--steps", "16", "--repeats", "3"],
+    "world_render": ("bench_world_render.py", ["--envs", "64", "--steps", "8", "--repeats", "3"],
                      ["--envs", "64", "--steps", "2", "--repeats", "1"], "world_render"),
     "render": ("bench_render.py", ["--envs", "64", "--frames", "8", "--repeats", "3", "--no-craftax"],
                ["--envs", "4", "--frames", "1", "--repeats", "1", "--no-craftax"], "render"),
     "scaling": ("bench_scaling.py", ["--factors", "envs,resolution,vit,world", "--stage", "render", "--envs",
                                      "64,256,1024", "--resolutions", "1x,2x,4x", "--world-sizes", "64,128",
-                                     "--vits", "64x2,128x3,96x6,96x3/p8,80x128/p8", "--env-steps", "1024",
+                                     "--vits", "64x2,128x3,96x6,96x3/p8,80x128/p8", "--env-steps", "512",
                                      "--repeats", "3", "--compile-workers", COMPILE_WORKERS],
                 ["--factors", "envs,vit", "--stage", "world", "--envs", "8,16", "--vits", "64x2", "--vit-batch", "4",
                  "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "scaling"),

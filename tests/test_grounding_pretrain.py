@@ -122,6 +122,28 @@ def test_region_split_gives_each_crop_its_own_patches_and_labels():
     assert np.asarray(known)[:, cow_word].all()
     with pytest.raises(ValueError, match="regions=4"):
         pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, 4)
+    # a rows x columns grid: 2 x 3 crops of 2 x 2 patches (4 x 4 pixels); the cow's columns 7-9 straddle crops
+    # (1, 1) and (1, 2): 3 and 6 pixels, both at least half a patch
+    crops, labels, _ = pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, (2, 3))
+    assert crops.shape == (b * 6, 2, 2, d)
+    np.testing.assert_array_equal(np.asarray(crops[6 + 4]), emb[1, 2:, 2:4])  # frame 1, crop (1, 1)
+    assert np.asarray(labels)[:, cow_word].tolist() == [False] * 10 + [True, True]
+    assert pretrain.parse_grid("5x4") == (5, 4)
+    with pytest.raises(ValueError, match="'5by4'"):
+        pretrain.PretrainConfig(fine_regions="5by4")
+
+
+def test_near_animals_cover_more_pixels(tiny_worlds):
+    def animal_pixels(near_prob):
+        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, near_prob=near_prob))(jax.random.PRNGKey(2))
+        is_animal = np.isin(data.CLASS_TO_WORD[np.asarray(scenes.seg)],
+                            [data.VOCAB_WORDS.index(a) for a in evaluate.ANIMALS])
+        return is_animal.sum((1, 2)).mean()
+
+    # NEAR_DISTANCE (1.5-4 blocks) against MOB_DISTANCE (1.5-12): an animal's area grows as 1 / distance^2
+    assert animal_pixels(1.0) > 2.0 * animal_pixels(0.0)
+    with pytest.raises(ValueError, match="near_prob=1.5"):
+        data.sample_scenes(jax.random.PRNGKey(0), tiny_worlds, 4, near_prob=1.5)
 
 
 def test_caption_lists_words_in_priority_order():

@@ -76,6 +76,7 @@ MOB_SLOTS = 8
 MOB_ALIVE_PROB = 0.6  # each slot holds an animal of a uniformly drawn kind with this chance
 MOB_IN_VIEW_PROB = 0.85  # else anywhere around the agent (an animal behind it, or at the image's edge)
 MOB_DISTANCE = (1.5, 12.0)  # blocks from the agent
+NEAR_DISTANCE = (1.5, 4.0)  # an animal placed near (pretraining's near_prob): a chicken then covers a few patches
 MOB_BEARING_SPREAD = 40.0  # degrees either side of the view direction (the horizontal half-FOV is about 48)
 DROP_SLOTS = 2
 DROP_PROB = 0.15
@@ -256,13 +257,18 @@ def sample_pose(key: chex.PRNGKey, worlds: SceneWorlds) -> tuple[chex.Array, che
     return world, pos, yaw, pitch
 
 
-def _place_on_ground(key, worlds: SceneWorlds, world, agent_pos, yaw, n, distance, in_view_prob, spread):
-    """n spots on the ground around the agent: float32[n, 3] feet positions, bool[n] on free land."""
-    k_view, k_bearing, k_any, k_dist = jax.random.split(key, 4)
+def _place_on_ground(key, worlds: SceneWorlds, world, agent_pos, yaw, n, distance, in_view_prob, spread,
+                     near_prob: float = 0.0):
+    """n spots on the ground around the agent: float32[n, 3] feet positions, bool[n] on free land; each spot is
+    within ``NEAR_DISTANCE`` instead of ``distance`` with probability ``near_prob``."""
+    k_view, k_bearing, k_any, k_dist, k_near, k_use_near = jax.random.split(key, 6)
     in_view = jax.random.uniform(k_view, (n,)) < in_view_prob
     bearing = jnp.where(in_view, yaw + jax.random.uniform(k_bearing, (n,), minval=-spread, maxval=spread),
                         jax.random.uniform(k_any, (n,), minval=0.0, maxval=360.0))
     dist = jax.random.uniform(k_dist, (n,), minval=distance[0], maxval=distance[1])
+    if near_prob > 0.0:
+        near = jax.random.uniform(k_near, (n,), minval=NEAR_DISTANCE[0], maxval=NEAR_DISTANCE[1])
+        dist = jnp.where(jax.random.uniform(k_use_near, (n,)) < near_prob, near, dist)
     fx, fz = _forward_xz(bearing)
     size_x, size_z = worlds.ground_height.shape[1:]
     x = jnp.clip(agent_pos[0] + dist * fx, 1.0, size_x - 1.0)
@@ -288,15 +294,17 @@ def aerial_eye(key: chex.PRNGKey, blocks: chex.Array, feet: chex.Array) -> tuple
     return jnp.array([feet[0], eye_y, feet[2]], jnp.float32), pitch
 
 
-def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: float = 0.0) -> tuple:
+def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: float = 0.0, near_prob: float = 0.0
+                       ) -> tuple:
     """A random scene: (blocks uint8[X, Y, Z], mobs, drops, eye float32[3], yaw, pitch, world index) ready for
-    ``render_view``; with probability ``aerial_prob`` the camera is aerial (``aerial_eye``)."""
+    ``render_view``; with probability ``aerial_prob`` the camera is aerial (``aerial_eye``), and each animal
+    stands within ``NEAR_DISTANCE`` with probability ``near_prob``."""
     k_pose, k_kind, k_alive, k_mobpos, k_heading, k_drop, k_dropitem, k_droppos, k_aerial, k_use_aerial = (
         jax.random.split(key, 10))
     world, pos, yaw, pitch = sample_pose(k_pose, worlds)
     kind = jax.random.randint(k_kind, (MOB_SLOTS,), 0, NUM_MOB_KINDS)
     mob_pos, mob_ok = _place_on_ground(k_mobpos, worlds, world, pos, yaw, MOB_SLOTS, MOB_DISTANCE,
-                                       MOB_IN_VIEW_PROB, MOB_BEARING_SPREAD)
+                                       MOB_IN_VIEW_PROB, MOB_BEARING_SPREAD, near_prob)
     # animals only on free land (not in a trunk, a canopy or the river)
     alive = (jax.random.uniform(k_alive, (MOB_SLOTS,)) < MOB_ALIVE_PROB) & mob_ok
     mobs = MobState(
@@ -322,11 +330,11 @@ def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: floa
 
 
 def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob: float = 0.0,
-                 vertical_fov: float | None = None) -> Scenes:
+                 vertical_fov: float | None = None, near_prob: float = 0.0) -> Scenes:
     """One rendered, labelled and captioned random scene (unbatched fields of ``Scenes``); ``vertical_fov``
     defaults to the worlds' camera."""
     k_scene, k_caption = jax.random.split(key)
-    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds, aerial_prob)
+    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds, aerial_prob, near_prob)
     frame = render_view(blocks, mobs, drops, eye, yaw, pitch, image_height=worlds.image_height,
                         image_width=worlds.image_width, vertical_fov=vertical_fov or worlds.vertical_fov,
                         view_distance=worlds.view_distance)
@@ -335,18 +343,20 @@ def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob
 
 
 def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int = 4, aerial_prob: float = 0.0,
-                  zoom_fraction: float = 0.0) -> Scenes:
+                  zoom_fraction: float = 0.0, near_prob: float = 0.0) -> Scenes:
     """``batch`` scenes: rgb uint8[B, H, W, 3], seg int32[B, H, W], labels/known bool[B, NUM_WORDS],
     tokens int32[B, CONTEXT_LENGTH], biome int32[B].
 
     The defaults give the plain eye-height camera (what evaluation uses). ``aerial_prob``: each scene's camera is
     aerial with this chance; ``zoom_fraction``: the last ``round(zoom_fraction * batch)`` scenes are rendered with
-    the ``ZOOM_FOV`` camera (a second, static field of view, hence a fixed count)."""
-    if not 0.0 <= aerial_prob <= 1.0 or not 0.0 <= zoom_fraction <= 1.0:
-        raise ValueError(f"aerial_prob={aerial_prob}, zoom_fraction={zoom_fraction}: both must lie in [0, 1]")
+    the ``ZOOM_FOV`` camera (a second, static field of view, hence a fixed count); ``near_prob``: each animal
+    stands within ``NEAR_DISTANCE`` with this chance."""
+    for name, value in (("aerial_prob", aerial_prob), ("zoom_fraction", zoom_fraction), ("near_prob", near_prob)):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name}={value} is not a probability; accepted: 0 <= {name} <= 1")
     zoomed = int(round(zoom_fraction * batch))
     keys = jax.random.split(key, batch)
-    parts = [jax.vmap(lambda k: sample_scene(k, worlds, patch, aerial_prob, fov))(ks)
+    parts = [jax.vmap(lambda k: sample_scene(k, worlds, patch, aerial_prob, fov, near_prob))(ks)
              for ks, fov in ((keys[:batch - zoomed], None), (keys[batch - zoomed:], ZOOM_FOV)) if ks.shape[0]]
     return jax.tree.map(lambda *x: jnp.concatenate(x), *parts)
 

@@ -75,6 +75,9 @@ class PretrainConfig:
     expand_sharpness: float = 10.0  # r of expand_loss's log-sum-exp pooling (0: mean, large: max)
     region_weight: float = 1.0  # readout + explain losses on each region with its own labels (see region_split)
     regions: int = 2  # region_split's grid: regions x regions crops of the patch grid
+    fine_region_weight: float = 0.0  # the same region losses again on a finer grid of crops (fine_regions)
+    fine_regions: str = "5x4"  # rows x columns of crops for the fine scale (5 x 4 of a 10 x 16 grid: 2 x 4 patches)
+    near_prob: float = 0.0  # each animal stands close to the camera (data.NEAR_DISTANCE) with this chance
     video_weight: float = 0.5
     video_every: int = 4  # 0: no video term
     clips_per_task: int = 1  # expert clips per task set of data.CLIP_TASK_SETS on a video step
@@ -100,9 +103,18 @@ class PretrainConfig:
             raise ValueError(f"unknown model {self.model!r}; accepted: {', '.join(GROUNDING_CONFIGS)}")
         if self.regions < 1:
             raise ValueError(f"regions={self.regions}; accepted: an integer >= 1 that divides the patch grid")
-        for name in ("aerial_prob", "zoom_fraction"):
+        parse_grid(self.fine_regions)
+        for name in ("aerial_prob", "zoom_fraction", "near_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} is not a probability; accepted: 0 <= {name} <= 1")
+
+
+def parse_grid(text: str) -> tuple[int, int]:
+    """ "5x4" -> (5, 4): a rows x columns grid of crops."""
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() and int(p) >= 1 for p in parts):
+        raise ValueError(f"region grid {text!r}; accepted: ROWSxCOLS with positive integers, e.g. 5x4")
+    return int(parts[0]), int(parts[1])
 
 
 @struct.dataclass
@@ -236,21 +248,23 @@ def expand_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.A
     return jnp.sum(loss * sel) / jnp.maximum(sel.sum(), 1)
 
 
-def region_split(patch_emb: chex.Array, seg: chex.Array, patch: int, regions: int
+def region_split(patch_emb: chex.Array, seg: chex.Array, patch: int, regions: int | tuple[int, int]
                  ) -> tuple[chex.Array, chex.Array, chex.Array]:
-    """Cut every frame into ``regions x regions`` crops of its patch grid, each with the labels it would have as a
-    picture of its own: (patch_emb float[B * R * R, Hp / R, Wp / R, D], labels, known bool[B * R * R, W]).
+    """Cut every frame into ``regions`` crops of its patch grid (``R`` gives R x R, ``(R, C)`` R rows by C
+    columns), each with the labels it would have as a picture of its own: (patch_emb float[B * R * C, Hp / R,
+    Wp / C, D], labels, known bool[B * R * C, W]).
 
     A crop's labels are image-level labels of a smaller picture (which words cover half a patch somewhere in it),
     the same kind of label as the whole frame's, never a patch's; they break co-occurrences (a crop of a forest
     frame below the horizon shows leaves without sky). The patches still come from one forward pass over the whole
     frame, so they carry the frame's context, as at evaluation. patch_emb float[B, Hp, Wp, D], seg int32[B, H, W]."""
     b, hp, wp, d = patch_emb.shape
-    if hp % regions or wp % regions:
+    rows, cols = (regions, regions) if isinstance(regions, int) else regions
+    if hp % rows or wp % cols:
         raise ValueError(f"regions={regions} does not divide the {hp} x {wp} patch grid")
-    rh, rw = hp // regions, wp // regions
-    crops = patch_emb.reshape(b, regions, rh, regions, rw, d).transpose(0, 1, 3, 2, 4, 5)
-    seg_crops = seg.reshape(b, regions, rh * patch, regions, rw * patch).transpose(0, 1, 3, 2, 4)
+    rh, rw = hp // rows, wp // cols
+    crops = patch_emb.reshape(b, rows, rh, cols, rw, d).transpose(0, 1, 3, 2, 4, 5)
+    seg_crops = seg.reshape(b, rows, rh * patch, cols, rw * patch).transpose(0, 1, 3, 2, 4)
     labels, known = data.word_labels(seg_crops.reshape(-1, rh * patch, rw * patch), patch)
     return crops.reshape(-1, rh, rw, d), labels, known
 
@@ -266,24 +280,34 @@ class StepData:
 
 
 def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes, word_emb: chex.Array,
-                 expand_sharpness: float = 10.0, regions: int = 2) -> dict[str, chex.Array]:
+                 expand_sharpness: float = 10.0, regions: int | tuple[int, int] = 2,
+                 fine_regions: tuple[int, int] | None = None) -> dict[str, chex.Array]:
+    """Every frame term of the pretraining loss, from one forward pass; ``fine_regions`` (static) adds
+    "fine_region", the region losses on a second, finer grid of crops."""
     image_emb, patch_emb = encode_frames(params, scenes.rgb)
-    crops, crop_labels, crop_known = region_split(patch_emb, scenes.seg, params.image.config.patch, regions)
+    patch = params.image.config.patch
+    scale = clamped_logit_scale(params)
+
+    def region_terms(grid):
+        crops, crop_labels, crop_known = region_split(patch_emb, scenes.seg, patch, grid)
+        return (readout_mil_loss(crops, word_emb, scale, crop_labels, crop_known)
+                + explain_loss(crops, word_emb, scale, crop_labels, crop_known))
+
     frame_video = encode_video(params, image_emb[:, None])
     text = encode_text(params, scenes.tokens)
     same = jnp.all(scenes.tokens[:, None] == scenes.tokens[None], axis=-1)
     scores = mil_scores(patch_emb, word_emb, mil_head)
-    return {"clip": clip_loss(frame_video, text, clamped_logit_scale(params), same),
-            "mil": mil_loss(scores, scenes.labels, scenes.known),
-            "readout": readout_mil_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
-                                        scenes.known),
-            "explain": explain_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels, scenes.known),
-            "sparsity": sparsity_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
-                                      jnp.asarray(data.IS_OBJECT)),
-            "expand": expand_loss(patch_emb, word_emb, clamped_logit_scale(params), scenes.labels,
-                                  jnp.asarray(data.IS_STUFF), expand_sharpness),
-            "region": (readout_mil_loss(crops, word_emb, clamped_logit_scale(params), crop_labels, crop_known)
-                       + explain_loss(crops, word_emb, clamped_logit_scale(params), crop_labels, crop_known))}
+    terms = {"clip": clip_loss(frame_video, text, scale, same),
+             "mil": mil_loss(scores, scenes.labels, scenes.known),
+             "readout": readout_mil_loss(patch_emb, word_emb, scale, scenes.labels, scenes.known),
+             "explain": explain_loss(patch_emb, word_emb, scale, scenes.labels, scenes.known),
+             "sparsity": sparsity_loss(patch_emb, word_emb, scale, scenes.labels, jnp.asarray(data.IS_OBJECT)),
+             "expand": expand_loss(patch_emb, word_emb, scale, scenes.labels, jnp.asarray(data.IS_STUFF),
+                                   expand_sharpness),
+             "region": region_terms(regions)}
+    if fine_regions is not None:
+        terms["fine_region"] = region_terms(fine_regions)
+    return terms
 
 
 def video_loss(params: GroundingParams, rgb: chex.Array, caption: chex.Array, caption_tokens: chex.Array
@@ -301,7 +325,8 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     """One update; draws its own data from ``state.key``. ``with_video`` (static) adds the expert-clip term."""
     key, k_scene, k_words, k_clips = jax.random.split(state.key, 4)
     patch = state.params.image.config.patch
-    scenes = data.sample_scenes(k_scene, static.worlds, cfg.batch, patch, cfg.aerial_prob, cfg.zoom_fraction)
+    scenes = data.sample_scenes(k_scene, static.worlds, cfg.batch, patch, cfg.aerial_prob, cfg.zoom_fraction,
+                                cfg.near_prob)
     if with_video:
         clips, caption = data.sample_clips(k_clips, envs, static.clip_sources, cfg.clips_per_task,
                                            state.params.image.config.image_hw)
@@ -309,11 +334,14 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     def loss_fn(trainable):
         params, head = trainable
         word_emb = word_embeddings(params, k_words, static.word_tokens, cfg.templates_per_word)
-        terms = frame_losses(params, head, scenes, word_emb, cfg.expand_sharpness, cfg.regions)
+        fine = parse_grid(cfg.fine_regions) if cfg.fine_region_weight else None
+        terms = frame_losses(params, head, scenes, word_emb, cfg.expand_sharpness, cfg.regions, fine)
         total = (cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"]
                  + cfg.readout_weight * terms["readout"] + cfg.explain_weight * terms["explain"]
                  + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"]
                  + cfg.region_weight * terms["region"])
+        if fine is not None:
+            total = total + cfg.fine_region_weight * terms["fine_region"]
         if with_video:
             terms["video"] = video_loss(params, clips, caption, static.caption_tokens)
             total = total + cfg.video_weight * terms["video"]
@@ -475,7 +503,8 @@ def loss_names(cfg: PretrainConfig) -> str:
     """The loss terms a config trains with, e.g. "clip + mil + readout + explain"."""
     names = [n for n, w in (("clip", cfg.clip_weight), ("mil", cfg.mil_weight), ("readout", cfg.readout_weight),
                             ("explain", cfg.explain_weight), ("sparsity", cfg.sparsity_weight),
-                            ("expand", cfg.expand_weight), (f"region {cfg.regions}x{cfg.regions}", cfg.region_weight))
+                            ("expand", cfg.expand_weight), (f"region {cfg.regions}x{cfg.regions}", cfg.region_weight),
+                            (f"region {cfg.fine_regions}", cfg.fine_region_weight))
              if w]
     if cfg.video_every and cfg.video_weight:
         names.append(f"video (every {cfg.video_every}th step)")

@@ -23,29 +23,31 @@ def _round_steps(num_envs: int, num_steps: int, chunk_length: int = 10, minibatc
     return steps
 
 
-def _config(num_envs: int, num_steps: int):
-    return run_config(["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={num_steps}", "progress=false"])
+def _config(num_envs: int, num_steps: int, grounding_path: str | None = None):
+    overrides = ["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={num_steps}", "progress=false"]
+    return run_config(overrides + ([f"grounding.path={grounding_path}"] if grounding_path else []))
 
 
 @functools.lru_cache(maxsize=8)
-def _trainer(num_envs: int, num_steps: int) -> tuple[Trainer, object]:
-    trainer = Trainer(_config(num_envs, num_steps))
+def _trainer(num_envs: int, num_steps: int, grounding_path: str | None = None) -> tuple[Trainer, object]:
+    trainer = Trainer(_config(num_envs, num_steps, grounding_path))
     runner = jax.tree.map(lambda x: x[0], trainer.init_seeds())
     return trainer, runner
 
 
-def bench_rollout(num_envs: int, num_steps: int):
-    """(d) world + render + grounding + focal reward + policy forward, no update."""
+def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = None):
+    """(d) world + render + grounding + focal reward + policy forward, no update; ``grounding_path``: other
+    grounding weights than the shipped ones (a directory for ``load_pretrained``)."""
     steps = _round_steps(num_envs, num_steps)
-    trainer, runner = _trainer(num_envs, steps)
+    trainer, runner = _trainer(num_envs, steps, grounding_path)
     fn = jax.jit(lambda r: trainer.rollout(r)[1].reward.sum())
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
 
 
-def bench_train(num_envs: int, num_steps: int):
+def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None):
     """(e) the full training program: one PPO update (rollout scan + GAE + epochs x minibatches) per call."""
     steps = _round_steps(num_envs, num_steps)
-    trainer, runner = _trainer(num_envs, steps)
+    trainer, runner = _trainer(num_envs, steps, grounding_path)
     fn = jax.jit(lambda r: trainer.update_one(r)[1]["loss"])
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
 

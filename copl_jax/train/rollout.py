@@ -105,14 +105,14 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
                     oracle=oracle, patch=params.image.config.patch)
 
 
-GROUNDING_CHUNK = 8  # frames per ViT call inside the step
+GROUNDING_CHUNK = 16  # frames per ViT call inside the step (16: 1.06x over 8 in two roofline runs, 22 MB temp)
 
 
 def encode_frames_chunked(params: clip.GroundingParams, rgb: chex.Array, chunk: int = GROUNDING_CHUNK):
     """``clip.encode_frames`` on [B, H, W, 3] in chunks of ``chunk`` frames (``lax.map``), same results.
 
     On a CPU the whole-batch forward is bound by its large temporaries (a 160-token ViT on 64 frames keeps ~160 MB
-    live, re-faulted on every call); chunks of 8 frames stay in cache and ran 1.7x faster in
+    live, re-faulted on every call); chunks of 8-16 frames stay in cache and ran 1.7-1.8x faster in
     benchmarks/bench_roofline.py."""
     b = rgb.shape[0]
     if b <= chunk:
