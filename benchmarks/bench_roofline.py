@@ -312,7 +312,16 @@ def main():
         k: dict(mm_rates[k], flops_per_call=fl, xla_flops=xf) for k, (_, _, fl, xf) in mm.items()},
         "peak_fp32_flops": peak, "peak_fp32_flops_cpu": peak_cpu, "grounding": {
         k: dict(rates[k], **info[k]) for k in rates}, "flops_per_frame_parts": parts,
-        "train_flops_per_env_step": trainer}, md)
+        "train_flops_per_env_step": trainer, "trainer_chunk": trainer_chunk()}, md)
+
+
+def trainer_chunk() -> int | None:
+    """Frames per grounding call in the trainer's rollout (None without ``copl_jax.train``)."""
+    try:
+        from copl_jax.train.rollout import GROUNDING_CHUNK
+    except Exception:  # noqa: BLE001
+        return None
+    return GROUNDING_CHUNK
 
 
 if __name__ == "__main__":

@@ -199,6 +199,11 @@ def test_shipped_weights_match_manifest():
     assert params.config == pretrained.config_from_dict(manifest["config"])
     for key in ("command", "seed", "steps", "wall_s_this_run"):
         assert key in manifest
+    # the lineage adds up, and fits issue 4's budget: at most 60 minutes of pretraining on the 2-core machine
+    stages = manifest["stages"]
+    assert sum(st["steps"] for st in stages) == manifest["steps"]
+    assert sum(st["wall_s_with_setup"] for st in stages) == pytest.approx(manifest["wall_s_total"], abs=0.5)
+    assert manifest["wall_s_total"] <= 3600
 
 
 def test_tampered_weights_or_manifest_fail(tmp_path):

@@ -192,6 +192,8 @@ def test_chunked_grounding_forward_equals_one_batch(tiny_trainer):
 
     rgb = jax.random.randint(jax.random.PRNGKey(1), (21, 8, 12, 3), 0, 256).astype(jnp.uint8)  # 21 = 2 x 8 + 5
     params = tiny_trainer.grounder.params
-    for whole, chunked in zip(encode_frames(params, rgb), jax.jit(encode_frames_chunked)(params, rgb)):
-        assert whole.shape == chunked.shape
-        np.testing.assert_allclose(chunked, whole, rtol=1e-4, atol=1e-5)
+    for chunk in (8, 16):  # two full chunks and a padded one; the default (16): one full and one padded
+        chunked_fn = jax.jit(lambda p, x: encode_frames_chunked(p, x, chunk))
+        for whole, chunked in zip(encode_frames(params, rgb), chunked_fn(params, rgb)):
+            assert whole.shape == chunked.shape
+            np.testing.assert_allclose(chunked, whole, rtol=1e-4, atol=1e-5)

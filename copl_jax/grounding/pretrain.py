@@ -45,6 +45,7 @@ from typing import Any
 import chex
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 import orbax.checkpoint as ocp
 from flax import struct
@@ -389,15 +390,18 @@ def plot_losses(log_path: Path, png_path: Path) -> None:
     if not rows:
         return
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for name in ("total", "clip", "mil", "readout", "explain", "sparsity", "expand", "video"):
+    # every term is logged, also those at weight 0; a running mean over 10 logged points, so trends show
+    for name in ("total", "clip", "mil", "readout", "explain", "region", "fine_region", "sparsity", "expand",
+                 "video"):
         pts = [(r["step"], r[name]) for r in rows if name in r]
         if pts:
-            x, y = zip(*pts)
-            ax.plot(x, y, label=name, marker="." if name == "video" else None, lw=1)
+            x, y = map(np.asarray, zip(*pts))
+            k = min(10, len(y))
+            ax.plot(x[k - 1:], np.convolve(y, np.ones(k) / k, mode="valid"), label=name, lw=1)
     ax.set_xlabel("step")
     ax.set_ylabel("loss")
     ax.set_yscale("log")
-    ax.legend()
+    ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(png_path, dpi=100)
