@@ -105,7 +105,7 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
                     oracle=oracle, patch=params.image.config.patch)
 
 
-GROUNDING_CHUNK = 16  # frames per ViT call inside the step (16: 1.06x over 8 in two roofline runs, 22 MB temp)
+GROUNDING_CHUNK = 16  # frames per ViT call inside the step (16: 1.01-1.06x over 8 in four roofline runs, 22 MB temp)
 
 
 def encode_frames_chunked(params: clip.GroundingParams, rgb: chex.Array, chunk: int = GROUNDING_CHUNK):
