@@ -133,6 +133,22 @@ def test_region_split_gives_each_crop_its_own_patches_and_labels():
         pretrain.PretrainConfig(fine_regions="5by4")
 
 
+def test_aim_at_and_aimed_zoomed_views_centre_an_animal(tiny_worlds):
+    eye = jax.numpy.zeros(3)
+    for target, want in (((0.0, 0.0, 5.0), (0.0, 0.0)), ((-5.0, 0.0, 0.0), (90.0, 0.0)),
+                         ((0.0, -5.0, 5.0), (0.0, 45.0))):  # yaw 90 looks along -x; positive pitch looks down
+        yaw, pitch = data.aim_at(eye, jax.numpy.asarray(target))
+        assert (float(yaw), float(pitch)) == pytest.approx(want, abs=1e-4)
+
+    def centre_shows_animal(aim):
+        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, zoom_fraction=1.0, zoom_aim_prob=aim))(
+            jax.random.PRNGKey(4))
+        centre = data.CLASS_TO_WORD[np.asarray(scenes.seg)[:, 17:23, 29:35]]
+        return np.isin(centre, [data.VOCAB_WORDS.index(a) for a in evaluate.ANIMALS]).any((1, 2)).mean()
+
+    assert centre_shows_animal(1.0) > 0.5 > centre_shows_animal(0.0) + 0.2
+
+
 def test_near_animals_cover_more_pixels(tiny_worlds):
     def animal_pixels(near_prob):
         scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, near_prob=near_prob))(jax.random.PRNGKey(2))

@@ -35,7 +35,7 @@ from copl_jax.grounding.tokenizer import BOS_ID, CONTEXT_LENGTH, EOS_ID, PAD_ID,
 from copl_jax.world import expert, terrain
 from copl_jax.world.blocks import BIOME, BIOME_NAMES, NUM_ITEMS
 from copl_jax.world.classes import CLASS_NAMES, NUM_CLASSES
-from copl_jax.world.mob_types import MOB_HEALTH, NUM_MOB_KINDS
+from copl_jax.world.mob_types import MOB_HEALTH, MOB_HEIGHT, NUM_MOB_KINDS
 from copl_jax.world.raycast import EYE_HEIGHT
 from copl_jax.world.render import render, render_view
 from copl_jax.world.state import DropState, EnvParams, MobState, WorldState
@@ -294,11 +294,21 @@ def aerial_eye(key: chex.PRNGKey, blocks: chex.Array, feet: chex.Array) -> tuple
     return jnp.array([feet[0], eye_y, feet[2]], jnp.float32), pitch
 
 
-def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: float = 0.0, near_prob: float = 0.0
-                       ) -> tuple:
+def aim_at(eye: chex.Array, target: chex.Array) -> tuple[chex.Array, chex.Array]:
+    """(yaw, pitch) in degrees that look from ``eye`` float32[3] at ``target`` float32[3] (``_forward_xz``'s yaw;
+    positive pitch looks down)."""
+    d = target - eye
+    yaw = jnp.rad2deg(jnp.arctan2(-d[0], d[2])) % 360.0
+    pitch = jnp.rad2deg(jnp.arctan2(-d[1], jnp.hypot(d[0], d[2])))
+    return yaw, pitch
+
+
+def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: float = 0.0, near_prob: float = 0.0,
+                       aim_prob: float = 0.0) -> tuple:
     """A random scene: (blocks uint8[X, Y, Z], mobs, drops, eye float32[3], yaw, pitch, world index) ready for
-    ``render_view``; with probability ``aerial_prob`` the camera is aerial (``aerial_eye``), and each animal
-    stands within ``NEAR_DISTANCE`` with probability ``near_prob``."""
+    ``render_view``; with probability ``aerial_prob`` the camera is aerial (``aerial_eye``), each animal
+    stands within ``NEAR_DISTANCE`` with probability ``near_prob``, and with probability ``aim_prob`` the camera
+    turns to look at the middle of one animal drawn at random (when there is one)."""
     k_pose, k_kind, k_alive, k_mobpos, k_heading, k_drop, k_dropitem, k_droppos, k_aerial, k_use_aerial = (
         jax.random.split(key, 10))
     world, pos, yaw, pitch = sample_pose(k_pose, worlds)
@@ -326,15 +336,23 @@ def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: floa
         up_eye, up_pitch = aerial_eye(k_aerial, blocks, pos)
         aerial = jax.random.uniform(k_use_aerial) < aerial_prob
         eye, pitch = jnp.where(aerial, up_eye, eye), jnp.where(aerial, up_pitch, pitch)
+    if aim_prob > 0.0:  # keys folded in, so the draws above are the same with and without aiming
+        k_pick, k_use_aim = jax.random.fold_in(key, 1), jax.random.fold_in(key, 2)
+        slot = jnp.argmax(jnp.where(alive, jax.random.uniform(k_pick, (MOB_SLOTS,)), -1.0))
+        middle = mob_pos[slot] + jnp.array([0.0, 0.5, 0.0]) * jnp.asarray(MOB_HEIGHT)[kind[slot]]
+        aim_yaw, aim_pitch = aim_at(eye, middle)
+        aim = (jax.random.uniform(k_use_aim) < aim_prob) & alive.any()
+        yaw, pitch = jnp.where(aim, aim_yaw, yaw), jnp.where(aim, aim_pitch, pitch)
     return blocks, mobs, drops, eye, yaw, pitch, world
 
 
 def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob: float = 0.0,
-                 vertical_fov: float | None = None, near_prob: float = 0.0) -> Scenes:
+                 vertical_fov: float | None = None, near_prob: float = 0.0, aim_prob: float = 0.0) -> Scenes:
     """One rendered, labelled and captioned random scene (unbatched fields of ``Scenes``); ``vertical_fov``
     defaults to the worlds' camera."""
     k_scene, k_caption = jax.random.split(key)
-    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds, aerial_prob, near_prob)
+    blocks, mobs, drops, eye, yaw, pitch, world = sample_scene_state(k_scene, worlds, aerial_prob, near_prob,
+                                                                     aim_prob)
     frame = render_view(blocks, mobs, drops, eye, yaw, pitch, image_height=worlds.image_height,
                         image_width=worlds.image_width, vertical_fov=vertical_fov or worlds.vertical_fov,
                         view_distance=worlds.view_distance)
@@ -343,21 +361,24 @@ def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob
 
 
 def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int = 4, aerial_prob: float = 0.0,
-                  zoom_fraction: float = 0.0, near_prob: float = 0.0) -> Scenes:
+                  zoom_fraction: float = 0.0, near_prob: float = 0.0, zoom_aim_prob: float = 0.0) -> Scenes:
     """``batch`` scenes: rgb uint8[B, H, W, 3], seg int32[B, H, W], labels/known bool[B, NUM_WORDS],
     tokens int32[B, CONTEXT_LENGTH], biome int32[B].
 
     The defaults give the plain eye-height camera (what evaluation uses). ``aerial_prob``: each scene's camera is
     aerial with this chance; ``zoom_fraction``: the last ``round(zoom_fraction * batch)`` scenes are rendered with
     the ``ZOOM_FOV`` camera (a second, static field of view, hence a fixed count); ``near_prob``: each animal
-    stands within ``NEAR_DISTANCE`` with this chance."""
-    for name, value in (("aerial_prob", aerial_prob), ("zoom_fraction", zoom_fraction), ("near_prob", near_prob)):
+    stands within ``NEAR_DISTANCE`` with this chance; ``zoom_aim_prob``: each zoomed scene's camera looks straight at
+    one of its animals with this chance (small animals seen large)."""
+    for name, value in (("aerial_prob", aerial_prob), ("zoom_fraction", zoom_fraction), ("near_prob", near_prob),
+                        ("zoom_aim_prob", zoom_aim_prob)):
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"{name}={value} is not a probability; accepted: 0 <= {name} <= 1")
     zoomed = int(round(zoom_fraction * batch))
     keys = jax.random.split(key, batch)
-    parts = [jax.vmap(lambda k: sample_scene(k, worlds, patch, aerial_prob, fov, near_prob))(ks)
-             for ks, fov in ((keys[:batch - zoomed], None), (keys[batch - zoomed:], ZOOM_FOV)) if ks.shape[0]]
+    parts = [jax.vmap(lambda k: sample_scene(k, worlds, patch, aerial_prob, fov, near_prob, aim))(ks)
+             for ks, fov, aim in ((keys[:batch - zoomed], None, 0.0), (keys[batch - zoomed:], ZOOM_FOV, zoom_aim_prob))
+             if ks.shape[0]]
     return jax.tree.map(lambda *x: jnp.concatenate(x), *parts)
 
 

@@ -79,6 +79,7 @@ class PretrainConfig:
     fine_region_weight: float = 0.0  # the same region losses again on a finer grid of crops (fine_regions)
     fine_regions: str = "5x4"  # rows x columns of crops for the fine scale (5 x 4 of a 10 x 16 grid: 2 x 4 patches)
     near_prob: float = 0.0  # each animal stands close to the camera (data.NEAR_DISTANCE) with this chance
+    zoom_aim_prob: float = 0.0  # each zoomed scene looks straight at one of its animals with this chance
     video_weight: float = 0.5
     video_every: int = 4  # 0: no video term
     clips_per_task: int = 1  # expert clips per task set of data.CLIP_TASK_SETS on a video step
@@ -105,7 +106,7 @@ class PretrainConfig:
         if self.regions < 1:
             raise ValueError(f"regions={self.regions}; accepted: an integer >= 1 that divides the patch grid")
         parse_grid(self.fine_regions)
-        for name in ("aerial_prob", "zoom_fraction", "near_prob"):
+        for name in ("aerial_prob", "zoom_fraction", "near_prob", "zoom_aim_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} is not a probability; accepted: 0 <= {name} <= 1")
 
@@ -327,7 +328,7 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     key, k_scene, k_words, k_clips = jax.random.split(state.key, 4)
     patch = state.params.image.config.patch
     scenes = data.sample_scenes(k_scene, static.worlds, cfg.batch, patch, cfg.aerial_prob, cfg.zoom_fraction,
-                                cfg.near_prob)
+                                cfg.near_prob, cfg.zoom_aim_prob)
     if with_video:
         clips, caption = data.sample_clips(k_clips, envs, static.clip_sources, cfg.clips_per_task,
                                            state.params.image.config.image_hw)
