@@ -238,12 +238,10 @@ def build(label: str, args):
     steps = scan_steps(envs, args.env_steps, args.min_steps, args.max_steps)
     if stage in HOOKS:
         return HOOKS[stage](envs, steps)
-    vit = {"vit_config": VIT_CONFIGS[FRESH_VIT[0]]} if FRESH_VIT[0] else {}
-    if stage.startswith("grounding-chunk"):
-        chunk = int(stage[len("grounding-chunk"):])
+    if stage.startswith("grounding"):  # "grounding" (the trainer's chunk) or "grounding-chunkN"
+        chunk = int(stage[len("grounding-chunk"):]) if stage != "grounding" else None
+        vit = {"vit_config": VIT_CONFIGS[FRESH_VIT[0]]} if FRESH_VIT[0] else {}
         return grounding_rollout(envs, steps, chunk=chunk, **vit), key_args, envs * steps
-    if stage == "grounding":
-        return grounding_rollout(envs, steps, **vit), key_args, envs * steps
     return BUILDERS[stage](envs, steps), key_args, envs * steps
 
 

@@ -360,6 +360,13 @@ def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob
     return Scenes(frame.rgb, frame.seg, labels, known, caption_tokens(k_caption, labels), worlds.biome[world])
 
 
+def check_probabilities(**values: float) -> None:
+    """ValueError naming the first of ``values`` (name=value) outside [0, 1]."""
+    for name, value in values.items():
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name}={value} is not a probability; accepted: 0 <= {name} <= 1")
+
+
 def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int = 4, aerial_prob: float = 0.0,
                   zoom_fraction: float = 0.0, near_prob: float = 0.0, zoom_aim_prob: float = 0.0) -> Scenes:
     """``batch`` scenes: rgb uint8[B, H, W, 3], seg int32[B, H, W], labels/known bool[B, NUM_WORDS],
@@ -370,10 +377,8 @@ def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int
     the ``ZOOM_FOV`` camera (a second, static field of view, hence a fixed count); ``near_prob``: each animal
     stands within ``NEAR_DISTANCE`` with this chance; ``zoom_aim_prob``: each zoomed scene's camera looks straight at
     one of its animals with this chance (small animals seen large)."""
-    for name, value in (("aerial_prob", aerial_prob), ("zoom_fraction", zoom_fraction), ("near_prob", near_prob),
-                        ("zoom_aim_prob", zoom_aim_prob)):
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"{name}={value} is not a probability; accepted: 0 <= {name} <= 1")
+    check_probabilities(aerial_prob=aerial_prob, zoom_fraction=zoom_fraction, near_prob=near_prob,
+                        zoom_aim_prob=zoom_aim_prob)
     zoomed = int(round(zoom_fraction * batch))
     keys = jax.random.split(key, batch)
     parts = [jax.vmap(lambda k: sample_scene(k, worlds, patch, aerial_prob, fov, near_prob, aim))(ks)

@@ -106,9 +106,9 @@ class PretrainConfig:
         if self.regions < 1:
             raise ValueError(f"regions={self.regions}; accepted: an integer >= 1 that divides the patch grid")
         parse_grid(self.fine_regions)
-        for name in ("aerial_prob", "zoom_fraction", "near_prob", "zoom_aim_prob"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name}={getattr(self, name)} is not a probability; accepted: 0 <= {name} <= 1")
+        # checked again by data.sample_scenes for library callers; here so a bad command line fails before setup
+        data.check_probabilities(**{name: getattr(self, name)
+                                    for name in ("aerial_prob", "zoom_fraction", "near_prob", "zoom_aim_prob")})
 
 
 def parse_grid(text: str) -> tuple[int, int]:

@@ -10,13 +10,15 @@ from copl_jax.train.config import RunConfig, compose, run_config
 from copl_jax.train.program import RunnerState, Trainer
 
 
-def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = None):  # benchmarks/bench_stages.py hook (d)
+# benchmarks/bench_stages.py hook (d)
+def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = None):
     from copl_jax.train.bench import bench_rollout as hook
 
     return hook(num_envs, num_steps, grounding_path)
 
 
-def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None):  # benchmarks/bench_stages.py hook (e)
+# benchmarks/bench_stages.py hook (e)
+def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None):
     from copl_jax.train.bench import bench_train as hook
 
     return hook(num_envs, num_steps, grounding_path)
