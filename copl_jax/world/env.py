@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import dataclasses
-from functools import partial
 from typing import Any
 
 import chex
@@ -221,11 +220,6 @@ class WorldConfig:
     success_reward: float = 100.0
 
 
-@partial(jax.jit, static_argnames=("biome", "shape", "pool_size"))
-def _pool(key, biome, shape, pool_size):
-    return terrain.generate_pool(key, biome, shape, pool_size)
-
-
 def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
     """The environment and parameters of task set ``name`` (see ``TASKS``); ``overrides`` set ``WorldConfig``."""
     instructions = check_task_name(name)
@@ -243,8 +237,8 @@ def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
         raise ValueError(f"pool_size={config.pool_size}; accepted: >= 1")
     table, biomes = build_task_table(instructions, config.max_mobs)
     shape = (config.world_size, config.world_height, config.world_size)
-    pools = [_pool(jax.random.fold_in(jax.random.PRNGKey(config.seed), BIOME[b]), BIOME[b], shape, config.pool_size)
-             for b in biomes]
+    pools = terrain.generate_pools([jax.random.fold_in(jax.random.PRNGKey(config.seed), BIOME[b]) for b in biomes],
+                                   [BIOME[b] for b in biomes], shape, config.pool_size)
     params = EnvParams(
         terrain=jnp.stack([p.blocks for p in pools]),
         spawn_columns=jnp.stack([p.spawn_columns for p in pools]),

@@ -2,16 +2,20 @@
 
 ``generate_terrain(key, biome, shape)`` builds one world. ``make`` generates a pool of such worlds per biome once,
 and ``reset`` draws from the pool (see docs/design.md: generating 100k voxels on every auto-reset would cost more
-than the whole step).
+than the whole step). The biome is a traced id (its style is read from ``STYLE_TABLE``), so one compiled program
+serves every biome: ``generate_pools`` builds the pools of all of a task set's biomes in one call, which took the
+cold start of ``make`` from one compile per biome to one.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from copl_jax.world.blocks import BIOME, BLOCK
 
@@ -31,6 +35,20 @@ BIOME_STYLE = {
     BIOME["forest"]: BiomeStyle(2.0, 0.65, 0.06, 0.002, 0.004, 0.012, False),
     BIOME["flower_forest"]: BiomeStyle(1.5, 0.40, 0.04, 0.05, 0.12, 0.0, False),
     BIOME["river"]: BiomeStyle(1.0, 0.08, 0.08, 0.004, 0.008, 0.0, True),
+}
+# The styles as arrays indexed by biome id. Plant thresholds are cumulative sums made here in float64, then
+# rounded once to float32, as the comparisons with Python floats did before the biome was traced.
+_PLANT_EDGES = np.array([[s.tall_grass, s.tall_grass + s.red_flower,
+                          s.tall_grass + s.red_flower + s.other_flowers / 3,
+                          s.tall_grass + s.red_flower + 2 * (s.other_flowers / 3),
+                          s.tall_grass + s.red_flower + s.other_flowers,
+                          s.tall_grass + s.red_flower + s.other_flowers + s.mushroom]
+                         for _, s in sorted(BIOME_STYLE.items())])
+STYLE_TABLE = {
+    "relief": jnp.asarray([s.relief for _, s in sorted(BIOME_STYLE.items())], jnp.float32),
+    "tree_prob": jnp.asarray([s.tree_prob for _, s in sorted(BIOME_STYLE.items())], jnp.float32),
+    "plant_edges": jnp.asarray(_PLANT_EDGES, jnp.float32),  # [biomes, 6]
+    "river": jnp.asarray([s.river for _, s in sorted(BIOME_STYLE.items())], bool),
 }
 TREE_CELL = 6  # trees sit on a jittered grid of this pitch so canopies never overlap
 RIVER_HALF_WIDTH = 2.5
@@ -64,27 +82,26 @@ def value_noise(key: jax.Array, shape: tuple[int, int], cell: int) -> jax.Array:
     return top + (bottom - top) * sz[None, :]
 
 
-@partial(jax.jit, static_argnames=("biome", "shape", "num_spawn_columns"))
-def generate_terrain(key: jax.Array, biome: int, shape: tuple[int, int, int], num_spawn_columns: int = 64) -> Terrain:
-    """One world of ``biome`` with ``shape = (X, Y, Z)``."""
-    style = BIOME_STYLE[biome]
+@partial(jax.jit, static_argnames=("shape", "num_spawn_columns"))
+def generate_terrain(key: jax.Array, biome: jax.Array | int, shape: tuple[int, int, int],
+                     num_spawn_columns: int = 64) -> Terrain:
+    """One world of ``biome`` (an id of ``BIOME``, traced or not) with ``shape = (X, Y, Z)``."""
+    relief, tree_prob = STYLE_TABLE["relief"][biome], STYLE_TABLE["tree_prob"][biome]
+    edges, river = STYLE_TABLE["plant_edges"][biome], STYLE_TABLE["river"][biome]
     size_x, size_y, size_z = shape
     keys = jax.random.split(key, 8)
     base = size_y // 3  # ground level: room below for stone, above for trees
     height = (
         0.7 * value_noise(keys[0], (size_x, size_z), 16) + 0.3 * value_noise(keys[1], (size_x, size_z), 6)
-    ) * style.relief
+    ) * relief
 
     xs = jnp.arange(size_x, dtype=jnp.float32)[:, None] + 0.5
     zs = jnp.arange(size_z, dtype=jnp.float32)[None, :] + 0.5
-    if style.river:
-        phase = jax.random.uniform(keys[2], (), minval=0.0, maxval=2 * jnp.pi)
-        centre_x = size_x / 2 + 6.0 * jnp.sin(zs * (2 * jnp.pi / (0.9 * size_z)) + phase)
-        river_dist = jnp.abs(xs - centre_x)
-        # the land slopes down to the river so banks meet the water level
-        height = height * jnp.clip((river_dist - DIRT_BANK) / 6.0, 0.0, 1.0)
-    else:
-        river_dist = jnp.full((size_x, size_z), jnp.inf)
+    phase = jax.random.uniform(keys[2], (), minval=0.0, maxval=2 * jnp.pi)
+    centre_x = size_x / 2 + 6.0 * jnp.sin(zs * (2 * jnp.pi / (0.9 * size_z)) + phase)
+    river_dist = jnp.where(river, jnp.abs(xs - centre_x), jnp.inf)
+    # the land slopes down to the river so banks meet the water level
+    height = jnp.where(river, height * jnp.clip((river_dist - DIRT_BANK) / 6.0, 0.0, 1.0), height)
     ground = (base + jnp.round(height)).astype(jnp.int32)  # first free cell above the ground
     channel = river_dist < RIVER_HALF_WIDTH
     sand_bank = (river_dist >= RIVER_HALF_WIDTH) & (river_dist < RIVER_HALF_WIDTH + SAND_BANK)
@@ -110,7 +127,7 @@ def generate_terrain(key: jax.Array, biome: int, shape: tuple[int, int, int], nu
 
     # trees: one candidate per TREE_CELL x TREE_CELL cell, trunk 4-6 high, canopy of radius 2 then 1
     cells_x, cells_z = size_x // TREE_CELL + 1, size_z // TREE_CELL + 1
-    has_tree = jax.random.uniform(keys[4], (cells_x, cells_z)) < style.tree_prob
+    has_tree = jax.random.uniform(keys[4], (cells_x, cells_z)) < tree_prob
     offset = jax.random.randint(keys[5], (2, cells_x, cells_z), 2, TREE_CELL - 2)
     trunk_h = jax.random.randint(keys[6], (cells_x, cells_z), 4, 7)
     ix = jnp.arange(size_x)[:, None]
@@ -138,17 +155,10 @@ def generate_terrain(key: jax.Array, biome: int, shape: tuple[int, int, int], nu
 
     # plants on free grass columns
     u = jax.random.uniform(keys[7], (size_x, size_z))
-    c1 = style.tall_grass
-    c2 = c1 + style.red_flower
-    c3 = c2 + style.other_flowers
-    c4 = c3 + style.mushroom
-    third = style.other_flowers / 3
-    plant = jnp.where(u < c1, BLOCK["tall_grass"], BLOCK["air"])
-    plant = jnp.where((u >= c1) & (u < c2), BLOCK["red_flower"], plant)
-    plant = jnp.where((u >= c2) & (u < c2 + third), BLOCK["yellow_flower"], plant)
-    plant = jnp.where((u >= c2 + third) & (u < c2 + 2 * third), BLOCK["blue_flower"], plant)
-    plant = jnp.where((u >= c2 + 2 * third) & (u < c3), BLOCK["white_flower"], plant)
-    plant = jnp.where((u >= c3) & (u < c4), BLOCK["red_mushroom"], plant)
+    plant = jnp.where(u < edges[0], BLOCK["tall_grass"], BLOCK["air"])
+    for lo, hi, kind in ((0, 1, "red_flower"), (1, 2, "yellow_flower"), (2, 3, "blue_flower"), (3, 4, "white_flower"),
+                         (4, 5, "red_mushroom")):
+        plant = jnp.where((u >= edges[lo]) & (u < edges[hi]), BLOCK[kind], plant)
     free_grass = (top == BLOCK["grass"]) & ~channel
     feet_cell = jnp.take_along_axis(blocks, ground[:, None, :], axis=1)[:, 0, :]
     plant = jnp.where(free_grass & (feet_cell == BLOCK["air"]), plant, BLOCK["air"])
@@ -164,8 +174,9 @@ def generate_terrain(key: jax.Array, biome: int, shape: tuple[int, int, int], nu
         (ix >= SPAWN_MARGIN) & (ix < size_x - SPAWN_MARGIN) & (iz >= SPAWN_MARGIN) & (iz < size_z - SPAWN_MARGIN)
     )
     agent_ok = spawnable & central
-    if style.river:  # start close enough to see and reach the water and the banks
-        agent_ok = agent_ok & (river_dist > RIVER_HALF_WIDTH + 1.0) & (river_dist < RIVER_HALF_WIDTH + 5.0)
+    # by a river, start close enough to see and reach the water and the banks
+    near_bank = (river_dist > RIVER_HALF_WIDTH + 1.0) & (river_dist < RIVER_HALF_WIDTH + 5.0)
+    agent_ok = agent_ok & (near_bank | ~river)
     weights = agent_ok.reshape(-1).astype(jnp.float32)
     flat = jax.random.choice(
         jax.random.fold_in(key, 99), size_x * size_z, (num_spawn_columns,), p=weights / jnp.maximum(weights.sum(), 1.0)
@@ -176,5 +187,19 @@ def generate_terrain(key: jax.Array, biome: int, shape: tuple[int, int, int], nu
 
 def generate_pool(key: jax.Array, biome: int, shape: tuple[int, int, int], pool_size: int) -> Terrain:
     """``pool_size`` worlds of one biome, stacked along a leading axis."""
-    keys = jax.random.split(key, pool_size)
-    return jax.vmap(lambda k: generate_terrain(k, biome, shape))(keys)
+    return generate_pools([key], [biome], shape, pool_size)[0]
+
+
+def generate_pools(keys: Sequence[jax.Array], biomes: Sequence[int], shape: tuple[int, int, int], pool_size: int
+                   ) -> list[Terrain]:
+    """One pool of ``pool_size`` worlds per (key, biome), from one compiled program for any number of biomes."""
+    stacked = _pools(jnp.stack(list(keys)), jnp.asarray(list(biomes), jnp.int32), shape, pool_size)
+    return [jax.tree.map(lambda a: a[i], stacked) for i in range(len(biomes))]
+
+
+@partial(jax.jit, static_argnames=("shape", "pool_size"))
+def _pools(keys: jax.Array, biomes: jax.Array, shape: tuple[int, int, int], pool_size: int) -> Terrain:
+    def pool(key, biome):
+        return jax.vmap(lambda k: generate_terrain(k, biome, shape))(jax.random.split(key, pool_size))
+
+    return jax.lax.map(lambda kb: pool(*kb), (keys, biomes))
