@@ -113,24 +113,50 @@ def test_region_split_gives_each_crop_its_own_patches_and_labels():
                   np.int32)
     cow = data.CLASS_TO_WORD.tolist().index(data.VOCAB_WORDS.index("cow"))
     seg[1, 5:8, 7:10] = cow  # 9 pixels of cow in frame 1's bottom-right crop (rows 4-7, columns 6-11)
-    crops, labels, known = pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, 2)
+    crops, labels, known, counts = pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, 2)
     assert crops.shape == (b * 4, 2, 3, d) and labels.shape == (b * 4, data.NUM_WORDS)
     np.testing.assert_array_equal(np.asarray(crops[5]), emb[1, :2, 3:])  # frame 1, crop (0, 1)
     np.testing.assert_array_equal(np.asarray(crops[7]), emb[1, 2:, 3:])
     cow_word = data.VOCAB_WORDS.index("cow")
     assert np.asarray(labels)[:, cow_word].tolist() == [False] * 7 + [True]
     assert np.asarray(known)[:, cow_word].all()
+    assert np.asarray(counts)[:, cow_word].tolist() == [0] * 7 + [9] and np.asarray(counts).sum(-1).tolist() == [
+        4 * 6] * 8  # every crop's 4 x 6 pixels counted once
     with pytest.raises(ValueError, match="regions=4"):
         pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, 4)
     # a rows x columns grid: 2 x 3 crops of 2 x 2 patches (4 x 4 pixels); the cow's columns 7-9 straddle crops
     # (1, 1) and (1, 2): 3 and 6 pixels, both at least half a patch
-    crops, labels, _ = pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, (2, 3))
+    crops, labels, _, _ = pretrain.region_split(jax.numpy.asarray(emb), jax.numpy.asarray(seg), patch, (2, 3))
     assert crops.shape == (b * 6, 2, 2, d)
     np.testing.assert_array_equal(np.asarray(crops[6 + 4]), emb[1, 2:, 2:4])  # frame 1, crop (1, 1)
     assert np.asarray(labels)[:, cow_word].tolist() == [False] * 10 + [True, True]
     assert pretrain.parse_grid("5x4") == (5, 4)
     with pytest.raises(ValueError, match="'5by4'"):
         pretrain.PretrainConfig(fine_regions="5by4")
+
+
+def test_largest_crop_keeps_a_small_thing_cut_by_a_crop_border_present():
+    b, hp, wp, d, patch = 1, 4, 4, 3, 4  # 2 x 2 crops of 2 x 2 patches (8 x 8 pixels); half a patch = 8 pixels
+    grass = data.CLASS_TO_WORD.tolist().index(data.VOCAB_WORDS.index("grass"))
+    chicken = data.CLASS_TO_WORD.tolist().index(data.VOCAB_WORDS.index("chicken"))
+    seg = np.full((b, hp * patch, wp * patch), grass, np.int32)
+    seg[0, 2, 3:8] = chicken  # 5 pixels in crop (0, 0)
+    seg[0, 2, 8:12] = chicken  # 4 in crop (0, 1): 9 in the frame (present), under half a patch in each crop
+    emb = jax.numpy.zeros((b, hp, wp, d))
+    word, grass_word = data.VOCAB_WORDS.index("chicken"), data.VOCAB_WORDS.index("grass")
+
+    def chicken_labels(largest_crop):
+        _, labels, known, _ = pretrain.region_split(emb, jax.numpy.asarray(seg), patch, 2, largest_crop)
+        assert np.asarray(labels)[:, grass_word].all()  # words present in every crop are unchanged
+        return np.asarray(labels)[:, word].tolist(), np.asarray(known)[:, word].tolist()
+
+    # plain crops: unknown, unknown, absent, absent (the crops only ever push the chicken down)
+    assert chicken_labels(False) == ([False] * 4, [False, False, True, True])
+    assert chicken_labels(True) == ([True, False, False, False], [True, False, True, True])  # 5 of its 9 pixels
+    seg[0, 2, 3] = grass  # 4 + 4 pixels: a tie, present in both
+    assert chicken_labels(True) == ([True, True, False, False], [True, True, True, True])
+    seg[0, 2, 4] = grass  # 7 pixels: a sliver of the whole frame, so no crop is told it is there
+    assert chicken_labels(True) == ([False] * 4, [False, False, True, True])
 
 
 def test_aim_at_and_aimed_zoomed_views_centre_an_animal(tiny_worlds):
@@ -320,6 +346,23 @@ def test_sparsity_loss_is_the_mean_area_of_present_objects():
     two = np.array([[[words[0], words[2], words[2], words[1]]]])  # on 2 of 4
     assert float(pretrain.sparsity_loss(one, words, scale, labels, foreground)) == pytest.approx(0.25, abs=1e-3)
     assert float(pretrain.sparsity_loss(two, words, scale, labels, foreground)) == pytest.approx(0.5, abs=1e-3)
+
+
+def test_area_loss_compares_map_area_with_pixel_share():
+    words = np.eye(3, dtype=np.float32)  # sky, grass, cow
+    labels = np.array([[True, True, True]])
+    scale = np.log(1e4)
+    one = np.array([[[words[0], words[1], words[2], words[1]]]])  # the cow wins 1 of 4 patches, grass 2, sky 1
+    pixels = 4 * 16
+    exact = np.array([[16, 32, 16]])  # the same shares in pixels: nothing to learn
+    assert float(pretrain.area_loss(one, words, scale, exact, labels, pixels)) == pytest.approx(0.0, abs=1e-3)
+    # the cow covers half the picture and grass a quarter: the cow's gap log(0.625 / 0.375), grass's the same
+    cow_big = np.array([[16, 16, 32]])
+    want = (0 + 2 * np.log(0.625 / 0.375)) / 3
+    assert float(pretrain.area_loss(one, words, scale, cow_big, labels, pixels)) == pytest.approx(want, rel=1e-3)
+    only_cow = np.array([[False, False, True]])  # absent words are left to the other terms
+    assert float(pretrain.area_loss(one, words, scale, cow_big, only_cow, pixels)) == pytest.approx(
+        np.log(0.625 / 0.375), rel=1e-3)
 
 
 def test_a_run_started_from_weights_carries_their_stages(tmp_path):

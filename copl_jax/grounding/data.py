@@ -139,9 +139,13 @@ def word_labels(seg: chex.Array, patch: int, min_patch_fraction: float = 0.5) ->
     A word is present when its classes cover at least ``min_patch_fraction`` of a patch's pixels; a word with some
     pixels but fewer than that is neither present nor absent (``known`` False), so a sliver at the image's edge
     does not teach the model that the thing is missing."""
-    counts = word_pixel_counts(seg)
-    threshold = min_patch_fraction * patch * patch
-    present = counts >= threshold
+    return labels_from_counts(word_pixel_counts(seg), patch, min_patch_fraction)
+
+
+def labels_from_counts(counts: chex.Array, patch: int, min_patch_fraction: float = 0.5
+                       ) -> tuple[chex.Array, chex.Array]:
+    """``word_labels`` from pixel counts int[..., NUM_WORDS] already made."""
+    present = counts >= min_patch_fraction * patch * patch
     return present, present | (counts == 0)
 
 
@@ -212,8 +216,8 @@ def make_scene_worlds(seed: int = PRETRAIN_SEED, pool_size: int = 16, world_size
                       biomes: Sequence[str] = BIOME_NAMES, image_hw: tuple[int, int] = (40, 64)) -> SceneWorlds:
     """``pool_size`` worlds of each biome, generated once (make's generator, seeded by ``seed`` and the biome)."""
     shape = (world_size, world_height, world_size)
-    pools = [terrain.generate_pool(jax.random.fold_in(jax.random.PRNGKey(seed), BIOME[b]), BIOME[b], shape,
-                                   pool_size) for b in biomes]
+    pools = terrain.generate_pools([jax.random.fold_in(jax.random.PRNGKey(seed), BIOME[b]) for b in biomes],
+                                   [BIOME[b] for b in biomes], shape, pool_size)
     return SceneWorlds(
         blocks=jnp.concatenate([p.blocks for p in pools]),
         ground_height=jnp.concatenate([p.ground_height for p in pools]),

@@ -17,6 +17,11 @@ Losses (weights in ``PretrainConfig``):
 - ``explain``: every patch must be explained by a word of its image: minus the log of the softmax mass on the
   image's present (or unknown) words, on every patch (``explain_loss``). Measured probes, which also tried the
   ``sparsity`` area prior on objects and the ``expand`` pooling for stuff words, are in docs/grounding.md.
+- ``region`` / ``fine_region``: readout + explain again on crops of the patch grid, each with the labels of a
+  picture of its own (``region_split``; ``largest_crop`` keeps a small thing cut by a crop border present in the
+  crop that holds most of it).
+- ``area``: each present word's mean softmax probability over the patches against the share of the picture's
+  pixels it covers (``area_loss``), so an animal claims as many patches as it covers, not one.
 - ``video``: every ``video_every`` steps, clips of 16 expert frames against every instruction caption (softmax over
   the caption table, which holds each instruction short and long). The ViT is frozen for this term (a
   stop-gradient on the frame embeddings): it would double the step's cost and the frame losses train it anyway.
@@ -78,6 +83,9 @@ class PretrainConfig:
     regions: int = 2  # region_split's grid: regions x regions crops of the patch grid
     fine_region_weight: float = 0.0  # the same region losses again on a finer grid of crops (fine_regions)
     fine_regions: str = "5x4"  # rows x columns of crops for the fine scale (5 x 4 of a 10 x 16 grid: 2 x 4 patches)
+    largest_crop: bool = False  # a frame's present word is present in the crop holding most of it (region_split)
+    area_weight: float = 0.0  # each present word's map area against its pixel share (see area_loss)
+    area_in_regions: bool = False  # the area term on every region crop too (with the crop's own pixel counts)
     near_prob: float = 0.0  # each animal stands close to the camera (data.NEAR_DISTANCE) with this chance
     zoom_aim_prob: float = 0.0  # each zoomed scene looks straight at one of its animals with this chance
     video_weight: float = 0.5
@@ -250,16 +258,34 @@ def expand_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.A
     return jnp.sum(loss * sel) / jnp.maximum(sel.sum(), 1)
 
 
-def region_split(patch_emb: chex.Array, seg: chex.Array, patch: int, regions: int | tuple[int, int]
-                 ) -> tuple[chex.Array, chex.Array, chex.Array]:
+def area_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.Array, counts: chex.Array,
+              labels: chex.Array, pixels: int) -> chex.Array:
+    """How much of the picture each present word holds, an image-level quantity like its caption: the mean over
+    patches of the word's softmax probability should match the share of the picture's pixels it covers. Why: the
+    readout term asks a present word to win one patch, and grass (present in almost every picture) may explain all
+    the others, so a cow kept its head and lost its body to grass (55-63 % of cow and sheep patches); an area
+    target makes the cow claim as many patches as it covers, which ones is still the model's to find. Absolute
+    difference of logs, floored at half a patch. counts int32[B, W] pixels per word, ``pixels`` = H * W."""
+    probs = jax.nn.softmax(_readout_logits(patch_emb, word_emb, logit_scale), axis=-1).mean(axis=(1, 2))
+    floor = 0.5 / (patch_emb.shape[1] * patch_emb.shape[2])
+    gap = jnp.abs(jnp.log(probs + floor) - jnp.log(counts / pixels + floor))
+    return jnp.sum(gap * labels) / jnp.maximum(labels.sum(), 1)
+
+
+def region_split(patch_emb: chex.Array, seg: chex.Array, patch: int, regions: int | tuple[int, int],
+                 largest_crop: bool = False) -> tuple[chex.Array, chex.Array, chex.Array, chex.Array]:
     """Cut every frame into ``regions`` crops of its patch grid (``R`` gives R x R, ``(R, C)`` R rows by C
     columns), each with the labels it would have as a picture of its own: (patch_emb float[B * R * C, Hp / R,
-    Wp / C, D], labels, known bool[B * R * C, W]).
+    Wp / C, D], labels, known bool[B * R * C, W], pixel counts int32[B * R * C, W]).
 
     A crop's labels are image-level labels of a smaller picture (which words cover half a patch somewhere in it),
     the same kind of label as the whole frame's, never a patch's; they break co-occurrences (a crop of a forest
     frame below the horizon shows leaves without sky). The patches still come from one forward pass over the whole
-    frame, so they carry the frame's context, as at evaluation. patch_emb float[B, Hp, Wp, D], seg int32[B, H, W]."""
+    frame, so they carry the frame's context, as at evaluation. ``largest_crop``: a word present in the whole frame
+    is also present in the crop that holds most of its pixels, even when that crop's share is under half a patch:
+    a small thing cut by a crop border (a chicken of 8-25 pixels across two 8 x 16 crops) would otherwise be
+    "unknown" in every crop it touches and "absent" in all the others, so the crops would only push it down.
+    patch_emb float[B, Hp, Wp, D], seg int32[B, H, W]."""
     b, hp, wp, d = patch_emb.shape
     rows, cols = (regions, regions) if isinstance(regions, int) else regions
     if hp % rows or wp % cols:
@@ -267,8 +293,15 @@ def region_split(patch_emb: chex.Array, seg: chex.Array, patch: int, regions: in
     rh, rw = hp // rows, wp // cols
     crops = patch_emb.reshape(b, rows, rh, cols, rw, d).transpose(0, 1, 3, 2, 4, 5)
     seg_crops = seg.reshape(b, rows, rh * patch, cols, rw * patch).transpose(0, 1, 3, 2, 4)
-    labels, known = data.word_labels(seg_crops.reshape(-1, rh * patch, rw * patch), patch)
-    return crops.reshape(-1, rh, rw, d), labels, known
+    counts = data.word_pixel_counts(seg_crops).reshape(b * rows * cols, -1)
+    labels, known = data.labels_from_counts(counts, patch)
+    if largest_crop:
+        per_frame = counts.reshape(b, rows * cols, -1)
+        frame_present = data.labels_from_counts(per_frame.sum(axis=1), patch)[0][:, None]  # [B, 1, W]
+        largest = (per_frame == per_frame.max(axis=1, keepdims=True)) & (per_frame > 0) & frame_present
+        labels = labels | largest.reshape(labels.shape)
+        known = known | labels
+    return crops.reshape(-1, rh, rw, d), labels, known, counts
 
 
 @struct.dataclass
@@ -282,18 +315,24 @@ class StepData:
 
 
 def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes, word_emb: chex.Array,
-                 expand_sharpness: float = 10.0, regions: int | tuple[int, int] = 2,
-                 fine_regions: tuple[int, int] | None = None) -> dict[str, chex.Array]:
-    """Every frame term of the pretraining loss, from one forward pass; ``fine_regions`` (static) adds
-    "fine_region", the region losses on a second, finer grid of crops."""
+                 cfg: PretrainConfig) -> dict[str, chex.Array]:
+    """Every frame term of the pretraining loss, from one forward pass. Terms whose weight in ``cfg`` is 0 and that
+    cost a second pass over the maps ("fine_region", "area") are left out."""
     image_emb, patch_emb = encode_frames(params, scenes.rgb)
     patch = params.image.config.patch
     scale = clamped_logit_scale(params)
 
+    pixels = scenes.seg.shape[-1] * scenes.seg.shape[-2]
+
     def region_terms(grid):
-        crops, crop_labels, crop_known = region_split(patch_emb, scenes.seg, patch, grid)
-        return (readout_mil_loss(crops, word_emb, scale, crop_labels, crop_known)
+        crops, crop_labels, crop_known, crop_counts = region_split(patch_emb, scenes.seg, patch, grid,
+                                                                   cfg.largest_crop)
+        loss = (readout_mil_loss(crops, word_emb, scale, crop_labels, crop_known)
                 + explain_loss(crops, word_emb, scale, crop_labels, crop_known))
+        if cfg.area_weight and cfg.area_in_regions:
+            loss = loss + cfg.area_weight * area_loss(crops, word_emb, scale, crop_counts, crop_labels,
+                                                      pixels // (crops.shape[0] // patch_emb.shape[0]))
+        return loss
 
     frame_video = encode_video(params, image_emb[:, None])
     text = encode_text(params, scenes.tokens)
@@ -305,10 +344,13 @@ def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes
              "explain": explain_loss(patch_emb, word_emb, scale, scenes.labels, scenes.known),
              "sparsity": sparsity_loss(patch_emb, word_emb, scale, scenes.labels, jnp.asarray(data.IS_OBJECT)),
              "expand": expand_loss(patch_emb, word_emb, scale, scenes.labels, jnp.asarray(data.IS_STUFF),
-                                   expand_sharpness),
-             "region": region_terms(regions)}
-    if fine_regions is not None:
-        terms["fine_region"] = region_terms(fine_regions)
+                                   cfg.expand_sharpness),
+             "region": region_terms(cfg.regions)}
+    if cfg.fine_region_weight:
+        terms["fine_region"] = region_terms(parse_grid(cfg.fine_regions))
+    if cfg.area_weight:
+        terms["area"] = area_loss(patch_emb, word_emb, scale, data.word_pixel_counts(scenes.seg), scenes.labels,
+                                  pixels)
     return terms
 
 
@@ -336,14 +378,15 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
     def loss_fn(trainable):
         params, head = trainable
         word_emb = word_embeddings(params, k_words, static.word_tokens, cfg.templates_per_word)
-        fine = parse_grid(cfg.fine_regions) if cfg.fine_region_weight else None
-        terms = frame_losses(params, head, scenes, word_emb, cfg.expand_sharpness, cfg.regions, fine)
+        terms = frame_losses(params, head, scenes, word_emb, cfg)
         total = (cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"]
                  + cfg.readout_weight * terms["readout"] + cfg.explain_weight * terms["explain"]
                  + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"]
                  + cfg.region_weight * terms["region"])
-        if fine is not None:
+        if cfg.fine_region_weight:
             total = total + cfg.fine_region_weight * terms["fine_region"]
+        if cfg.area_weight:
+            total = total + cfg.area_weight * terms["area"]
         if with_video:
             terms["video"] = video_loss(params, clips, caption, static.caption_tokens)
             total = total + cfg.video_weight * terms["video"]
@@ -392,7 +435,7 @@ def plot_losses(log_path: Path, png_path: Path) -> None:
         return
     fig, ax = plt.subplots(figsize=(6, 3.5))
     # every term is logged, also those at weight 0; a running mean over 10 logged points, so trends show
-    for name in ("total", "clip", "mil", "readout", "explain", "region", "fine_region", "sparsity", "expand",
+    for name in ("total", "clip", "mil", "readout", "explain", "region", "fine_region", "area", "sparsity", "expand",
                  "video"):
         pts = [(r["step"], r[name]) for r in rows if name in r]
         if pts:
@@ -509,7 +552,7 @@ def loss_names(cfg: PretrainConfig) -> str:
     names = [n for n, w in (("clip", cfg.clip_weight), ("mil", cfg.mil_weight), ("readout", cfg.readout_weight),
                             ("explain", cfg.explain_weight), ("sparsity", cfg.sparsity_weight),
                             ("expand", cfg.expand_weight), (f"region {cfg.regions}x{cfg.regions}", cfg.region_weight),
-                            (f"region {cfg.fine_regions}", cfg.fine_region_weight))
+                            (f"region {cfg.fine_regions}", cfg.fine_region_weight), ("area", cfg.area_weight))
              if w]
     if cfg.video_every and cfg.video_weight:
         names.append(f"video (every {cfg.video_every}th step)")
