@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from copl_jax.world.blocks import BIOME, BLOCK
-from copl_jax.world.terrain import SPAWN_MARGIN, generate_pool
+from copl_jax.world.terrain import SPAWN_MARGIN, generate_pool, generate_pools
 
 SHAPE = (40, 24, 40)
 
@@ -59,3 +59,14 @@ def test_same_seed_same_world_other_seed_other_world():
     assert np.array_equal(a.blocks, b.blocks)
     assert not np.array_equal(a.blocks, c.blocks)
     assert not np.array_equal(a.blocks[0], a.blocks[1])  # worlds of one pool differ
+
+
+def test_all_biomes_in_one_call_give_each_biomes_own_pool(pool):
+    """generate_pools reads each biome's style from a traced id: the same worlds as one call per biome."""
+    biome, one = pool
+    others = [b for b in BIOME if b != biome][:1]
+    keys = [jax.random.PRNGKey(3), jax.random.PRNGKey(3)]
+    both = generate_pools(keys, [BIOME[biome], BIOME[others[0]]], SHAPE, 3)
+    for field in one._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(both[0], field)), getattr(one, field))
+    assert not np.array_equal(np.asarray(both[1].blocks), one.blocks)  # another biome's style, same key
