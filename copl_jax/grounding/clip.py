@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from copl_jax.grounding.confidence import ConfidenceMaps, confidence_maps
@@ -135,16 +136,16 @@ def target_embeddings(params: GroundingParams, targets: Sequence[str],
     negatives, so every task keeps the same K and a batch of environments can index the table by task id."""
     targets, negatives = tuple(targets), tuple(dict.fromkeys(negative_words))
     words = tuple(dict.fromkeys(targets + negatives))
-    emb = embed_words(params, words)
+    emb = np.asarray(embed_words(params, words))  # the rest is NumPy: no eager op compiles at startup
     index = {w: i for i, w in enumerate(words)}
     return TargetEmbeddings(
         targets=targets,
         negatives=negatives,
-        target=emb[jnp.asarray([index[w] for w in targets])],
-        negative=emb[jnp.asarray([index[w] for w in negatives])],
-        negative_mask=jnp.asarray([[n != t for n in negatives] for t in targets], bool).reshape(len(targets),
-                                                                                               len(negatives)),
-        logit_scale=clamped_logit_scale(params),
+        target=jnp.asarray(emb[[index[w] for w in targets]]),
+        negative=jnp.asarray(emb[[index[w] for w in negatives]]),
+        negative_mask=jnp.asarray(np.array([[n != t for n in negatives] for t in targets], bool).reshape(
+            len(targets), len(negatives))),
+        logit_scale=jnp.asarray(np.minimum(np.asarray(params.logit_scale), LOGIT_SCALE_MAX), jnp.float32),
     )
 
 

@@ -91,16 +91,22 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
     oracle_ids = np.full((len(ids), width), -1, np.int32)
     for row, c in enumerate(ids):
         oracle_ids[row, :len(c)] = c
-    unit = lambda x: x / jnp.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
+    # Every model call here is jitted and the glue is NumPy: eager jnp ops compile one small program each, which
+    # cost ~10 s of a cold start (the eager ViT on the black frame alone ~4.5 s).
+    unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     encode = jax.jit(clip.encode_text)
-    instruction_emb = unit(encode(params, jnp.asarray(tokenize([i.text for i in instructions]))))
-    prompts = np.stack([np.asarray(unit(encode(params, jnp.asarray(tokenize(clip_prompts(i), truncate=True)))))
-                        for i in instructions])
+    prompt_lists = [clip_prompts(i) for i in instructions]
+    tokens = np.concatenate([tokenize([i.text for i in instructions]),
+                             tokenize([p for prompts in prompt_lists for p in prompts], truncate=True)])
+    text_emb = unit(np.asarray(encode(params, jnp.asarray(tokens))))  # one call: one compile
+    instruction_emb = text_emb[:len(instructions)]
+    prompts = text_emb[len(instructions):].reshape(len(instructions), -1, text_emb.shape[-1])
     h, w = grid
-    zero_emb, _ = clip.encode_frames(params, jnp.zeros((1, *params.image.config.image_hw, 3), jnp.uint8))
+    black = np.zeros((1, *params.image.config.image_hw, 3), np.uint8)
+    zero_emb = np.asarray(jax.jit(lambda p, x: clip.encode_frames(p, x)[0])(params, black))
     return Grounder(params=params, words=words, oracle_ids=jnp.asarray(oracle_ids),
-                    task_text=jnp.stack([words.target, instruction_emb]),  # [2, N, D], chosen by method below
-                    prompts=jnp.asarray(prompts), zero_frame_emb=unit(zero_emb[0]),
+                    task_text=jnp.asarray(np.stack([np.asarray(words.target), instruction_emb])),  # [2, N, D]
+                    prompts=jnp.asarray(prompts), zero_frame_emb=jnp.asarray(unit(zero_emb[0])),
                     kernel=rewards.gaussian_kernel(h, w, (h / kernel_sigma, w / kernel_sigma)),
                     oracle=oracle, patch=params.image.config.patch)
 
