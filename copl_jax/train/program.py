@@ -75,7 +75,10 @@ class Trainer:
         # lax.map, not vmap, over seeds: a vmapped orthogonal init is a batched QR, which jaxlib's CPU LAPACK
         # kernel splits over XLA's intra-op thread pool from inside that pool; with 2 cores the pool's threads
         # both wait on their own subtasks and the program never finishes (seen with seeds=2 on this machine).
-        self._init_jit = jax.jit(lambda keys: jax.lax.map(self.init_one, keys))
+        # The init program runs once: XLA's backend optimisation level 0 compiles it in 11.7 s instead of 15.5 s
+        # (alone on the 2 cores) and runs it in 0.6 s instead of 0.4 s; its compile overlaps the chunk's.
+        self._init_jit = jax.jit(lambda keys: jax.lax.map(self.init_one, keys),
+                                 compiler_options={"xla_backend_optimization_level": 0})
         self._chunk, self._init = self._chunk_jit, self._init_jit  # replaced by executables in compile()
 
     def make_stepper(self, env_params, grounder) -> Stepper:

@@ -197,7 +197,9 @@ def generate_pools(keys: Sequence[jax.Array], biomes: Sequence[int], shape: tupl
     return [jax.tree.map(lambda a: a[i], stacked) for i in range(len(biomes))]
 
 
-@partial(jax.jit, static_argnames=("shape", "pool_size"))
+# Run once per process: XLA's backend optimisation (level 0 here) took 7.0 s of compiling for 0.4 s of work;
+# at level 0 it compiles in 2.3 s and runs in 0.8 s, with the same worlds.
+@partial(jax.jit, static_argnames=("shape", "pool_size"), compiler_options={"xla_backend_optimization_level": 0})
 def _pools(keys: jax.Array, biomes: jax.Array, shape: tuple[int, int, int], pool_size: int) -> Terrain:
     def pool(key, biome):
         return jax.vmap(lambda k: generate_terrain(k, biome, shape))(jax.random.split(key, pool_size))
