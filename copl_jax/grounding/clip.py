@@ -136,7 +136,7 @@ def target_embeddings(params: GroundingParams, targets: Sequence[str],
     negatives, so every task keeps the same K and a batch of environments can index the table by task id."""
     targets, negatives = tuple(targets), tuple(dict.fromkeys(negative_words))
     words = tuple(dict.fromkeys(targets + negatives))
-    emb = np.asarray(embed_words(params, words))  # the rest is NumPy: no eager op compiles at startup
+    emb = np.asarray(embed_words(params, words))  # the glue is NumPy: eager jnp ops compile one program each
     index = {w: i for i, w in enumerate(words)}
     return TargetEmbeddings(
         targets=targets,
@@ -145,7 +145,7 @@ def target_embeddings(params: GroundingParams, targets: Sequence[str],
         negative=jnp.asarray(emb[[index[w] for w in negatives]]),
         negative_mask=jnp.asarray(np.array([[n != t for n in negatives] for t in targets], bool).reshape(
             len(targets), len(negatives))),
-        logit_scale=jnp.asarray(np.minimum(np.asarray(params.logit_scale), LOGIT_SCALE_MAX), jnp.float32),
+        logit_scale=clamped_logit_scale(params),
     )
 
 

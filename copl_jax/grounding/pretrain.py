@@ -322,16 +322,14 @@ def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes
     patch = params.image.config.patch
     scale = clamped_logit_scale(params)
 
-    pixels = scenes.seg.shape[-1] * scenes.seg.shape[-2]
-
     def region_terms(grid):
         crops, crop_labels, crop_known, crop_counts = region_split(patch_emb, scenes.seg, patch, grid,
                                                                    cfg.largest_crop)
         loss = (readout_mil_loss(crops, word_emb, scale, crop_labels, crop_known)
                 + explain_loss(crops, word_emb, scale, crop_labels, crop_known))
         if cfg.area_weight and cfg.area_in_regions:
-            loss = loss + cfg.area_weight * area_loss(crops, word_emb, scale, crop_counts, crop_labels,
-                                                      pixels // (crops.shape[0] // patch_emb.shape[0]))
+            crop_pixels = crops.shape[1] * crops.shape[2] * patch * patch
+            loss = loss + cfg.area_weight * area_loss(crops, word_emb, scale, crop_counts, crop_labels, crop_pixels)
         return loss
 
     frame_video = encode_video(params, image_emb[:, None])
@@ -350,7 +348,7 @@ def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes
         terms["fine_region"] = region_terms(parse_grid(cfg.fine_regions))
     if cfg.area_weight:
         terms["area"] = area_loss(patch_emb, word_emb, scale, data.word_pixel_counts(scenes.seg), scenes.labels,
-                                  pixels)
+                                  scenes.seg.shape[-1] * scenes.seg.shape[-2])
     return terms
 
 

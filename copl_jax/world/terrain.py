@@ -38,17 +38,17 @@ BIOME_STYLE = {
 }
 # The styles as arrays indexed by biome id. Plant thresholds are cumulative sums made here in float64, then
 # rounded once to float32, as the comparisons with Python floats did before the biome was traced.
+_STYLES = [style for _, style in sorted(BIOME_STYLE.items())]  # in biome-id order
 _PLANT_EDGES = np.array([[s.tall_grass, s.tall_grass + s.red_flower,
                           s.tall_grass + s.red_flower + s.other_flowers / 3,
                           s.tall_grass + s.red_flower + 2 * (s.other_flowers / 3),
                           s.tall_grass + s.red_flower + s.other_flowers,
-                          s.tall_grass + s.red_flower + s.other_flowers + s.mushroom]
-                         for _, s in sorted(BIOME_STYLE.items())])
+                          s.tall_grass + s.red_flower + s.other_flowers + s.mushroom] for s in _STYLES])
 STYLE_TABLE = {
-    "relief": jnp.asarray([s.relief for _, s in sorted(BIOME_STYLE.items())], jnp.float32),
-    "tree_prob": jnp.asarray([s.tree_prob for _, s in sorted(BIOME_STYLE.items())], jnp.float32),
+    "relief": jnp.asarray([s.relief for s in _STYLES], jnp.float32),
+    "tree_prob": jnp.asarray([s.tree_prob for s in _STYLES], jnp.float32),
     "plant_edges": jnp.asarray(_PLANT_EDGES, jnp.float32),  # [biomes, 6]
-    "river": jnp.asarray([s.river for _, s in sorted(BIOME_STYLE.items())], bool),
+    "river": jnp.asarray([s.river for s in _STYLES], bool),
 }
 TREE_CELL = 6  # trees sit on a jittered grid of this pitch so canopies never overlap
 RIVER_HALF_WIDTH = 2.5
