@@ -15,6 +15,8 @@ Stages (task set ``hunting``, random policy, auto-reset, everything in one jitte
   train      (e) the full training program (rollout + PPO update)            } when it exists (see ``HOOKS``)
   grounding-chunkN  experiment, not in the default list: (c) with the forward as ``lax.map`` over N-env slices
              (grounding-chunk0: the whole batch in one forward)
+  train:K=V+K=V  experiment: (e) with the trainer's config changed by these ``key=value`` overrides (e.g.
+             ``train:ppo.epochs=4``), timed beside ``train`` in the same run
 
 Each timed call runs about ``--env-steps`` env steps (scan length ``env_steps // envs``, clamped to
 [--min-steps, --max-steps]). Reported per configuration: median env steps/s over ``--repeats`` interleaved runs,
@@ -210,13 +212,13 @@ def rollout_hook(num_envs: int, num_steps: int):
     return train.bench_rollout(num_envs, num_steps, FRESH_VIT[1])
 
 
-def train_hook(num_envs: int, num_steps: int):
+def train_hook(num_envs: int, num_steps: int, overrides: tuple[str, ...] = ()):
     """(e) the full training program: ``num_steps`` is the rollout length; one call = one PPO update (rollout scan
-    + GAE + PPO epochs), the trainer's ``bench_train``."""
+    + GAE + PPO epochs), the trainer's ``bench_train``; ``overrides``: config changes (stage ``train:k=v+k=v``)."""
     train = _train_module()
     if train is None or not hasattr(train, "bench_train"):
         return None
-    return train.bench_train(num_envs, num_steps, FRESH_VIT[1])
+    return train.bench_train(num_envs, num_steps, FRESH_VIT[1], overrides)
 
 
 HOOKS = {"rollout": rollout_hook, "train": train_hook}
@@ -238,6 +240,8 @@ def build(label: str, args):
     steps = scan_steps(envs, args.env_steps, args.min_steps, args.max_steps)
     if stage in HOOKS:
         return HOOKS[stage](envs, steps)
+    if stage.startswith("train:"):  # a trade-off timed beside the default: "train:ppo.epochs=4+final_slots=2"
+        return train_hook(envs, steps, tuple(stage[len("train:"):].split("+")))
     if stage.startswith("grounding"):  # "grounding" (the trainer's chunk) or "grounding-chunkN"
         chunk = int(stage[len("grounding-chunk"):]) if stage != "grounding" else None
         vit = {"vit_config": VIT_CONFIGS[FRESH_VIT[0]]} if FRESH_VIT[0] else {}
@@ -262,7 +266,8 @@ def main():
     parser.add_argument("--envs", default="1,8,64,256", help="env counts, comma-separated")
     parser.add_argument("--stages", default=",".join(BASE_STAGES + HOOK_STAGES),
                         help="world,render,grounding,rollout,train (hooks without copl_jax.train are skipped); "
-                             "grounding-chunkN: (c) with the forward as lax.map over N-env slices (experiment)")
+                             "grounding-chunkN: (c) with the forward as lax.map over N-env slices (experiment); "
+                             "train:K=V+K=V: (e) with these config overrides (experiment)")
     parser.add_argument("--env-steps", type=int, default=2048, help="env steps per timed call (about)")
     parser.add_argument("--min-steps", type=int, default=4, help="shortest scan per call")
     parser.add_argument("--max-steps", type=int, default=256, help="longest scan per call")
@@ -281,6 +286,7 @@ def main():
     parser.add_argument("--vit", default=None, choices=sorted(VIT_CONFIGS),
                         help="stages (c)-(e) with FRESH weights of this image tower (speed only, untrained); results "
                              "go to stages_vit_<name>.{json,md}")
+    parser.add_argument("--out", default=None, help="results file stem under benchmarks/results/ (default: stages)")
     parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     FINAL_RGB[0] = args.final_rgb
@@ -318,7 +324,8 @@ def main():
     command = (f"python benchmarks/bench_stages.py --envs {args.envs} --stages {args.stages} --env-steps "
                f"{args.env_steps} --repeats {args.repeats} --memory {args.memory} "
                f"--compile-workers {args.compile_workers}"
-               + (" --final-rgb" if args.final_rgb else "") + (f" --vit {args.vit}" if args.vit else ""))
+               + (" --final-rgb" if args.final_rgb else "") + (f" --vit {args.vit}" if args.vit else "")
+               + (f" --out {args.out}" if args.out else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     lines = [
         f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",
@@ -346,7 +353,7 @@ def main():
               "update; 256 envs within 8 GB.", ""]
     md = "\n".join(lines)
     print(md)
-    stem = "stages" + (f"_vit_{args.vit.replace('/', '_')}" if args.vit else "")
+    stem = args.out or "stages" + (f"_vit_{args.vit.replace('/', '_')}" if args.vit else "")
     write_results(stem, {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped}, md)
 
 

@@ -18,10 +18,10 @@ def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = No
 
 
 # benchmarks/bench_stages.py hook (e)
-def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None):
+def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
     from copl_jax.train.bench import bench_train as hook
 
-    return hook(num_envs, num_steps, grounding_path)
+    return hook(num_envs, num_steps, grounding_path, overrides)
 
 
 def bench_flops():  # benchmarks/bench_roofline.py hook: FLOPs per env step of the training program

@@ -23,14 +23,15 @@ def _round_steps(num_envs: int, num_steps: int, chunk_length: int = 10, minibatc
     return steps
 
 
-def _config(num_envs: int, num_steps: int, grounding_path: str | None = None):
-    overrides = ["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={num_steps}", "progress=false"]
-    return run_config(overrides + ([f"grounding.path={grounding_path}"] if grounding_path else []))
+def _config(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
+    base = ["env=hunting", f"num_envs={num_envs}", f"ppo.num_steps={num_steps}", "progress=false"]
+    return run_config(base + ([f"grounding.path={grounding_path}"] if grounding_path else []) + list(overrides))
 
 
 @functools.lru_cache(maxsize=8)
-def _trainer(num_envs: int, num_steps: int, grounding_path: str | None = None) -> tuple[Trainer, object]:
-    trainer = Trainer(_config(num_envs, num_steps, grounding_path))
+def _trainer(num_envs: int, num_steps: int, grounding_path: str | None = None,
+             overrides: tuple[str, ...] = ()) -> tuple[Trainer, object]:
+    trainer = Trainer(_config(num_envs, num_steps, grounding_path, overrides))
     runner = jax.tree.map(lambda x: x[0], trainer.init_seeds())
     return trainer, runner
 
@@ -44,10 +45,12 @@ def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = No
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
 
 
-def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None):
-    """(e) the full training program: one PPO update (rollout scan + GAE + epochs x minibatches) per call."""
-    steps = _round_steps(num_envs, num_steps)
-    trainer, runner = _trainer(num_envs, steps, grounding_path)
+def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
+    """(e) the full training program: one PPO update (rollout scan + GAE + epochs x minibatches) per call;
+    ``overrides``: command-line ``key=value`` changes to the default config (e.g. ``ppo.epochs=4``), to time a
+    trade-off beside the default in the same run."""
+    steps = _round_steps(num_envs, num_steps)  # the default chunk_length and minibatches
+    trainer, runner = _trainer(num_envs, steps, grounding_path, tuple(overrides))
     fn = jax.jit(lambda r: trainer.update_one(r)[1]["loss"])
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
 
