@@ -192,8 +192,22 @@ def test_chunked_grounding_forward_equals_one_batch(tiny_trainer):
 
     rgb = jax.random.randint(jax.random.PRNGKey(1), (21, 8, 12, 3), 0, 256).astype(jnp.uint8)  # 21 = 2 x 8 + 5
     params = tiny_trainer.grounder.params
-    for chunk in (8, 16):  # two full chunks and a padded one; the default (16): one full and one padded
+    for chunk in (8, 16):  # 8: three calls of 7 frames; 16: two calls of 11, one frame padded
         chunked_fn = jax.jit(lambda p, x: encode_frames_chunked(p, x, chunk))
         for whole, chunked in zip(encode_frames(params, rgb), chunked_fn(params, rgb)):
             assert whole.shape == chunked.shape
             np.testing.assert_allclose(chunked, whole, rtol=1e-4, atol=1e-5)
+
+
+def test_chunk_size_avoids_padding():
+    from copl_jax.train.rollout import chunk_size
+
+    assert chunk_size(9) == 9  # at most one call's worth: one call
+    assert chunk_size(36) == 12  # 32 envs + 4 final slots: 3 x 12, where 3 x 16 would pad 12 frames
+    assert chunk_size(72) == 12 and chunk_size(288) == 16 and chunk_size(40) == 10
+    assert chunk_size(17) == 9  # no divisor in [8, 16]: 2 calls of 9, one padded frame
+    assert chunk_size(21, 8) == 7 and chunk_size(9, 8) == 5
+    for frames in range(1, 300):
+        size = chunk_size(frames)
+        calls = -(-frames // size)
+        assert size <= 16 and calls * size - frames < calls, frames  # under one padded frame per call

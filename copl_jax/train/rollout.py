@@ -111,20 +111,37 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
                     oracle=oracle, patch=params.image.config.patch)
 
 
-GROUNDING_CHUNK = 16  # frames per ViT call inside the step (16: 1.01-1.06x over 8 in four roofline runs, 22 MB temp)
+GROUNDING_CHUNK = 16  # most frames per ViT call inside the step (8-16 within 10% of each other; 22 MB temp at 16)
+
+
+def chunk_size(frames: int, chunk: int = GROUNDING_CHUNK) -> int:
+    """Frames per ViT call for a batch of ``frames``: at most ``chunk``, chosen so that little or no padding is
+    needed. The largest divisor of ``frames`` in [chunk / 2, chunk] if there is one (36 frames, 32 envs + 4 final
+    slots: 12), else ``ceil(frames / ceil(frames / chunk))`` (fewer than one padded frame per call).
+
+    Padding 36 frames to 3 x 16 ran the ViT on a third more frames than needed (benchmarks: 1.3x on 36 frames)."""
+    if frames <= chunk:
+        return frames
+    for size in range(chunk, (chunk + 1) // 2 - 1, -1):
+        if frames % size == 0:
+            return size
+    calls = -(-frames // chunk)
+    return -(-frames // calls)
 
 
 def encode_frames_chunked(params: clip.GroundingParams, rgb: chex.Array, chunk: int = GROUNDING_CHUNK):
-    """``clip.encode_frames`` on [B, H, W, 3] in chunks of ``chunk`` frames (``lax.map``), same results.
+    """``clip.encode_frames`` on [B, H, W, 3] in calls of at most ``chunk`` frames (``lax.map``; the call size from
+    ``chunk_size``), same results.
 
     On a CPU the whole-batch forward is bound by its large temporaries (a 160-token ViT on 64 frames keeps ~160 MB
-    live, re-faulted on every call); chunks of 8-16 frames stay in cache and ran 1.7-1.8x faster in
+    live, re-faulted on every call); calls of 8-16 frames stay in cache and ran 1.7-1.8x faster in
     benchmarks/bench_roofline.py."""
     b = rgb.shape[0]
-    if b <= chunk:
+    size = chunk_size(b, chunk)
+    if size == b:
         return clip.encode_frames(params, rgb)
-    pad = (-b) % chunk
-    x = jnp.pad(rgb, ((0, pad),) + ((0, 0),) * (rgb.ndim - 1)).reshape(-1, chunk, *rgb.shape[1:])
+    pad = (-b) % size
+    x = jnp.pad(rgb, ((0, pad),) + ((0, 0),) * (rgb.ndim - 1)).reshape(-1, size, *rgb.shape[1:])
     emb, patch = jax.lax.map(lambda c: clip.encode_frames(params, c), x)
     return emb.reshape(-1, emb.shape[-1])[:b], patch.reshape(-1, *patch.shape[2:])[:b]
 
