@@ -108,39 +108,64 @@ class MultiCategorical:
 
 
 class ActorCritic(nn.Module):
+    """The network in three pieces, so a sequence can run its per-step parts batched over time (``unroll``):
+    ``features`` (modality branches + fusion, any leading axes), the GRU (``gru``, one step in ``__call__``) and
+    ``heads`` (actor + critic, any leading axes)."""
+
     config: AgentConfig
 
-    @nn.compact
-    def __call__(self, hidden: chex.Array, x: AgentInput, start: chex.Array):
+    def setup(self):
         c = self.config
-        w = c.branch_width
-        branch = (w, w, w)
-        voxels = nn.Embed(NUM_BLOCKS, c.embed_width, name="voxel_embed")(x.voxels)
+        branch = (c.branch_width,) * 3
+        self.voxel_embed = nn.Embed(NUM_BLOCKS, c.embed_width)
+        self.compass = Mlp(branch)
+        self.gps = Mlp(branch)
+        self.voxels = Mlp(branch)
+        self.biome = nn.Embed(NUM_BIOMES, c.embed_width)
+        self.prev_action = nn.Embed(NUM_MOVE_ACTIONS * ACTION_DIMS[1], c.embed_width)
+        if c.task_rep in ("copl", "lcrl_t", "lcrl_i"):
+            self.task_rep = Mlp(branch)
+        elif c.task_rep == "onehot":
+            self.task_onehot = _dense(32)
+        self.fusion = _dense(c.fusion_width)
+        self.gru = nn.GRUCell(c.hidden_size)
+        self.actor = Mlp((c.head_width,) * 3)
+        self.actor_out = _dense(ACTION_DIMS[0] + ACTION_DIMS[1], 0.01)
+        self.critic_task = _dense(32)
+        self.critic = Mlp((c.head_width, c.head_width, 1), final_scale=1.0, final_activation=False)
+
+    def features(self, x: AgentInput) -> chex.Array:
+        """AgentInput [...] -> the fused input of the GRU, float[..., fusion_width]."""
+        c = self.config
+        voxels = self.voxel_embed(x.voxels)
         parts = [
-            Mlp(branch, name="compass")(x.compass),
-            Mlp(branch, name="gps")(x.gps),
-            Mlp(branch, name="voxels")(voxels.reshape(*voxels.shape[:-2], -1)),
-            nn.Embed(NUM_BIOMES, c.embed_width, name="biome")(x.biome),
-            nn.Embed(NUM_MOVE_ACTIONS * ACTION_DIMS[1], c.embed_width, name="prev_action")(
-                x.prev_action[..., 0] * ACTION_DIMS[1] + x.prev_action[..., 1]),
+            self.compass(x.compass),
+            self.gps(x.gps),
+            self.voxels(voxels.reshape(*voxels.shape[:-2], -1)),
+            self.biome(x.biome),
+            self.prev_action(x.prev_action[..., 0] * ACTION_DIMS[1] + x.prev_action[..., 1]),
             x.image_emb,
         ]
-        task_onehot = jax.nn.one_hot(x.task_id, c.num_tasks)
         if c.task_rep in ("copl", "lcrl_t", "lcrl_i"):
-            parts.append(Mlp(branch, name="task_rep")(x.task_rep))
+            parts.append(self.task_rep(x.task_rep))
         elif c.task_rep == "onehot":
-            parts.append(nn.relu(_dense(32)(task_onehot)))
-        fused = nn.relu(_dense(c.fusion_width, name="fusion")(jnp.concatenate(parts, axis=-1)))
+            parts.append(nn.relu(self.task_onehot(jax.nn.one_hot(x.task_id, c.num_tasks))))
+        return nn.relu(self.fusion(jnp.concatenate(parts, axis=-1)))
 
-        hidden = jnp.where(start[..., None], 0.0, hidden)
-        hidden, out = nn.GRUCell(c.hidden_size, name="gru")(hidden, fused)
-
-        trunk = Mlp((c.head_width,) * 3, name="actor")(out)
-        logits = _dense(ACTION_DIMS[0] + ACTION_DIMS[1], 0.01, name="actor_out")(trunk)
+    def heads(self, out: chex.Array, task_id: chex.Array) -> tuple[MultiCategorical, chex.Array]:
+        """GRU outputs float[..., H] -> (action distribution, value [...])."""
+        logits = self.actor_out(self.actor(out))
         dist = MultiCategorical(logits[..., :ACTION_DIMS[0]], logits[..., ACTION_DIMS[0]:])
-        task_feat = _dense(32, name="critic_task")(task_onehot)
-        value = Mlp((c.head_width, c.head_width, 1), final_scale=1.0, final_activation=False, name="critic")(
-            jnp.concatenate([out, task_feat], axis=-1))[..., 0]
+        task_feat = self.critic_task(jax.nn.one_hot(task_id, self.config.num_tasks))
+        value = self.critic(jnp.concatenate([out, task_feat], axis=-1))[..., 0]
+        return dist, value
+
+    def __call__(self, hidden: chex.Array, x: AgentInput, start: chex.Array):
+        """One step: (hidden [..., H], AgentInput [...], start bool[...]) -> (hidden, dist, value)."""
+        fused = self.features(x)
+        hidden = jnp.where(start[..., None], 0.0, hidden)
+        hidden, out = self.gru(hidden, fused)
+        dist, value = self.heads(out, x.task_id)
         return hidden, dist, value
 
 
@@ -159,12 +184,28 @@ def init_agent(key: chex.PRNGKey, net: ActorCritic, image_dim: int):
 def unroll(net: ActorCritic, params, hidden: chex.Array, inputs: AgentInput, starts: chex.Array):
     """Run a sequence: inputs and starts with a leading time axis [T, ...]; hidden [..., H] before step 0.
 
-    Returns (final hidden, MultiCategorical [T, ...], values [T, ...])."""
+    Returns (final hidden, MultiCategorical [T, ...], values [T, ...]), the same as T calls of the network.
 
-    def step(h, xs):
-        x, s = xs
-        h, dist, value = net.apply(params, h, x, s)
-        return h, (dist, value)
+    Only the GRU's recurrence is sequential: the branches, the fusion layer, the GRU's input projections and the
+    heads run once over all T steps (a PPO minibatch of [10, 96] chunks: 960-row matmuls instead of ten 96-row
+    ones), and the recurrence does one [H, 3H] matmul a step instead of three."""
+    fused = net.apply(params, inputs, method=ActorCritic.features)  # [T, ..., F]
+    gru = params["params"]["gru"]
+    dense = lambda x, name: x @ gru[name]["kernel"] + gru[name].get("bias", 0.0)  # noqa: E731
+    x_r, x_z, x_n = dense(fused, "ir"), dense(fused, "iz"), dense(fused, "in")
+    h_kernel = jnp.concatenate([gru["hr"]["kernel"], gru["hz"]["kernel"], gru["hn"]["kernel"]], axis=-1)
+    h_size = h_kernel.shape[0]
 
-    hidden, (dist, values) = jax.lax.scan(step, hidden, (inputs, starts))
+    def step(h, xs):  # flax's GRUCell: r, z gates; n = tanh(x_n + r * (h W_hn + b_hn)); h' = (1 - z) n + z h
+        xr, xz, xn, start = xs
+        h = jnp.where(start[..., None], 0.0, h)
+        hh = h @ h_kernel
+        r = jax.nn.sigmoid(xr + hh[..., :h_size])
+        z = jax.nn.sigmoid(xz + hh[..., h_size:2 * h_size])
+        n = jnp.tanh(xn + r * (hh[..., 2 * h_size:] + gru["hn"]["bias"]))
+        h = (1.0 - z) * n + z * h
+        return h, h
+
+    hidden, outs = jax.lax.scan(step, hidden, (x_r, x_z, x_n, starts))
+    dist, values = net.apply(params, outs, inputs.task_id, method=ActorCritic.heads)
     return hidden, dist, values
