@@ -1,6 +1,6 @@
 """Roofline: the machine's measured matmul peak, the grounding forward's FLOPs per frame (XLA cost analysis), its
 measured frames/s at 64 frames a batch, and the fraction of peak it reaches; plus variants that might be faster
-(einsum + softmax attention instead of the shipped ``jax.nn.dot_product_attention``, bf16 params and activations,
+(``jax.nn.dot_product_attention`` instead of the shipped head-major ``layers.attention``, bf16 params and activations,
 the batch as ``lax.map`` over small chunks, a bigger batch), each checked against the shipped fp32 output.
 
     python benchmarks/bench_roofline.py [--batch 64] [--repeats 5] [--calls 8] [--matmul 2048]
@@ -9,7 +9,7 @@ The grounding forward is what stage (c) of bench_stages.py runs on every frame: 
 the MaskCLIP readout, then the temporal model on every patch), ``task_confidence_maps`` for each frame's task
 target and ``confidence.denoise``, shipped weights, target embeddings computed once outside. Frames are random
 uint8 (the cost does not depend on content). Variants are made here, without touching the model files: the
-attention swap patches ``jax.nn.dot_product_attention`` while tracing, bf16 casts the params and, through
+attention swap patches ``copl_jax.grounding.layers.attention`` while tracing, bf16 casts the params and, through
 ``flax.linen.intercept_methods``, every module's floating inputs. Each timed run is ``--calls`` calls; the median of
 ``--repeats`` interleaved runs is reported, as wall-clock rate and as CPU-time x cores rate (the steadier figure
 on a machine shared with other jobs; on an accelerator it is meaningless and the wall rate is the one to read).
@@ -70,30 +70,18 @@ def matmul_fns(n: int) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------- variants
-def _einsum_attention(query, key, value, bias=None, mask=None, *, scale=None, is_causal=False, **_):
-    """einsum + softmax with ``jax.nn.dot_product_attention``'s layout: [B, T, N, H] -> [B, T, N, H]."""
-    scale = query.shape[-1] ** -0.5 if scale is None else scale
-    logits = jnp.einsum("btnh,bsnh->bnts", query, key) * jnp.asarray(scale, query.dtype)
-    if bias is not None:
-        logits = logits + bias
-    if is_causal:
-        t, s = logits.shape[-2:]
-        logits = jnp.where(jnp.tril(jnp.ones((t, s), bool)), logits, jnp.finfo(logits.dtype).min)
-    if mask is not None:
-        logits = jnp.where(mask, logits, jnp.finfo(logits.dtype).min)
-    weights = jax.nn.softmax(logits.astype(jnp.float32), axis=-1).astype(value.dtype)
-    return jnp.einsum("bnts,bsnh->btnh", weights, value)
-
-
 @contextlib.contextmanager
-def einsum_attention():
-    """While tracing: every ``jax.nn.dot_product_attention`` call becomes einsum + softmax."""
-    original = jax.nn.dot_product_attention
-    jax.nn.dot_product_attention = _einsum_attention
+def dpa_attention():
+    """While tracing: the model's ``layers.attention`` becomes ``jax.nn.dot_product_attention`` (what it ran before
+    session 8), to keep the comparison in every run."""
+    from copl_jax.grounding import layers
+
+    original = layers.attention
+    layers.attention = lambda q, k, v: jax.nn.dot_product_attention(q, k, v)
     try:
         yield
     finally:
-        jax.nn.dot_product_attention = original
+        layers.attention = original
 
 
 def _cast_floats(tree, dtype):
@@ -229,9 +217,9 @@ def main():
     rgb, task_id = inputs(args.batch)
     none = contextlib.nullcontext
     # label -> (tracing context, params, batch, chunk)
-    variants = {f"shipped (fp32, dot_product_attention), {args.batch} frames": (none, gparams, args.batch, 0)}
+    variants = {f"shipped (fp32, head-major attention), {args.batch} frames": (none, gparams, args.batch, 0)}
     if not args.no_variants:
-        variants[f"einsum + softmax attention, {args.batch} frames"] = (einsum_attention, gparams, args.batch, 0)
+        variants[f"jax.nn.dot_product_attention, {args.batch} frames"] = (dpa_attention, gparams, args.batch, 0)
         variants[f"bf16 params + activations, {args.batch} frames"] = (
             bf16_activations, _cast_floats(gparams, jnp.bfloat16), args.batch, 0)
         for c in (int(c) for c in args.chunks.split(",") if c):

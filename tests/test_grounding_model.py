@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from copl_jax.grounding import clip, confidence, prompts, targets, tokenizer
-from copl_jax.grounding.layers import LAYER_NORM_EPS
+from copl_jax.grounding.layers import LAYER_NORM_EPS, attention
 from copl_jax.grounding.temporal import TemporalConfig, encode_clip, init_temporal, temporal_single
 from copl_jax.grounding.text import TextConfig
 from copl_jax.grounding.vit import ViTConfig, encode_image, encode_image_with_intermediates, init_vit
@@ -130,6 +130,23 @@ def test_encode_image_shapes_under_jit_and_vmap(vit_params):
 def test_wrong_image_size_is_refused(vit_params):
     with pytest.raises(ValueError, match="8, 12, 3"):
         encode_image(vit_params, jnp.zeros((1, 8, 8, 3), jnp.uint8))
+
+
+def test_attention_matches_numpy_softmax_attention():
+    """[B, T, N, H] queries over [B, S, N, H] keys and values, against a NumPy loop per batch and head."""
+    kq, kk, kv = jax.random.split(jax.random.PRNGKey(7), 3)
+    q = jax.random.normal(kq, (2, 3, 2, 4)) * 3  # large logits: the max-subtraction must keep exp finite
+    k = jax.random.normal(kk, (2, 5, 2, 4)) * 3
+    v = jax.random.normal(kv, (2, 5, 2, 4))
+    out = np.asarray(jax.jit(attention)(q, k, v))
+    qn, kn, vn = (np.asarray(x, np.float64) for x in (q, k, v))
+    for b in range(2):
+        for n in range(2):
+            logits = qn[b, :, n] @ kn[b, :, n].T / 2.0  # sqrt(H) = 2
+            w = np.exp(logits - logits.max(-1, keepdims=True))
+            expected = (w / w.sum(-1, keepdims=True)) @ vn[b, :, n]
+            np.testing.assert_allclose(out[b, :, n], expected, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(out, jax.nn.dot_product_attention(q, k, v), rtol=1e-5, atol=1e-5)
 
 
 def test_last_block_matches_hand_reference(vit_params):

@@ -18,11 +18,28 @@ EMBEDDING_INIT = nn.initializers.normal(stddev=0.02)  # CLIP's init for token, c
 FeedForward = Literal["gelu", "swiglu"]
 
 
+def attention(q: jax.Array, k: jax.Array, v: jax.Array) -> jax.Array:
+    """Softmax attention, every query over every key: q [B, T, N, H], k, v [B, S, N, H] -> [B, T, N, H].
+
+    The same values as ``jax.nn.dot_product_attention`` (to ~3e-6 on the ViT's maps), written for XLA:CPU: heads
+    go to the front so both products are plain batched matmuls over [T, H] x [H, S], the exponentials are
+    normalised after the value product (a [T, H] divide instead of a [T, S] one), and nothing is materialised
+    twice. On the 160-token ViT this ran the whole grounding forward 1.2-1.4x faster than
+    ``dot_product_attention``, whose CPU lowering computes the scores in the [B, T, N, S] layout and normalises
+    them in a separate pass (docs/performance.md, session 8)."""
+    scale = q.shape[-1] ** -0.5
+    q, k, v = (x.transpose(0, 2, 1, 3) for x in (q, k, v))  # [B, N, T|S, H]
+    scores = jnp.einsum("bntd,bnsd->bnts", q * scale, k)
+    weights = jnp.exp(scores - scores.max(axis=-1, keepdims=True))
+    mixed = jnp.einsum("bnts,bnsd->bntd", weights, v) / weights.sum(axis=-1)[..., None]
+    return mixed.transpose(0, 2, 1, 3)
+
+
 class MultiHeadAttention(nn.Module):
     """Attention with separate ``q_proj``, ``k_proj``, ``v_proj`` (width -> heads x head_dim) and ``out_proj``.
 
-    Sequences are ``[B, T, width]``; the heavy lifting is ``jax.nn.dot_product_attention`` (about twice as fast as
-    einsum + softmax on this project's CPU, see shared/REFERENCE.md "Probes on this machine").
+    Sequences are ``[B, T, width]``; ``attention`` does the mixing (causal masks, used by the text tower only,
+    go through ``jax.nn.dot_product_attention``).
     """
 
     width: int
@@ -39,7 +56,8 @@ class MultiHeadAttention(nn.Module):
 
     def __call__(self, x: jax.Array, is_causal: bool = False) -> jax.Array:
         """x: float[B, T, width] -> float[B, T, width], every token attending to every (earlier) token."""
-        mixed = jax.nn.dot_product_attention(self.q_proj(x), self.k_proj(x), self.v_proj(x), is_causal=is_causal)
+        q, k, v = self.q_proj(x), self.k_proj(x), self.v_proj(x)
+        mixed = jax.nn.dot_product_attention(q, k, v, is_causal=True) if is_causal else attention(q, k, v)
         return self.out_proj(mixed)
 
     def values(self, x: jax.Array) -> jax.Array:
@@ -50,7 +68,7 @@ class MultiHeadAttention(nn.Module):
         """The first token's attention only: its query over all keys. x: [B, T, width] -> [B, 1, heads, head_dim].
 
         ``values`` are ``self.values(x)``, passed in so the caller computes them once for every token."""
-        return jax.nn.dot_product_attention(self.q_proj(x[:, :1]), self.k_proj(x), values)
+        return attention(self.q_proj(x[:, :1]), self.k_proj(x), values)
 
     def output(self, mixed: jax.Array) -> jax.Array:
         """float[B, T, heads, head_dim] -> float[B, T, width]: the output projection."""
