@@ -105,11 +105,11 @@ def headline(results: Path) -> list[str]:
     if roof.exists():
         data = json.loads(roof.read_text())
         g = next(iter(data["grounding"].values()))
-        # the trainer runs the forward in chunks (copl_jax.train.rollout.GROUNDING_CHUNK): give those rows too
+        # the trainer runs the forward in chunks (at most copl_jax.train.rollout.GROUNDING_CHUNK): those rows too
         chunked = [(k.rsplit("chunks of ", 1)[1], v) for k, v in data["grounding"].items() if "chunks of" in k]
         chunk_text = "".join(f"; in chunks of {c} frames {v['wall_rate']:,.0f} frames/s = **{v['fraction_of_peak']:.0%}**"
                              for c, v in chunked)
-        trainer = f"the trainer's chunks: {data['trainer_chunk']} frames; " if data.get("trainer_chunk") else ""
+        trainer = f"the trainer's chunks: at most {data['trainer_chunk']} frames; " if data.get("trainer_chunk") else ""
         lines += ["", f"Roofline: fp32 matmul peak {data['peak_fp32_flops'] / 1e9:,.0f} GFLOP/s; grounding forward "
                   f"{g['flops_per_frame'] / 1e6:,.0f} MFLOP/frame, as one 64-frame batch {g['wall_rate']:,.0f} "
                   f"frames/s = **{g['fraction_of_peak']:.0%} of peak**{chunk_text} ({trainer}goal >= 35%)."]
