@@ -191,7 +191,7 @@ def unroll(net: ActorCritic, params, hidden: chex.Array, inputs: AgentInput, sta
     ones), and the recurrence does one [H, 3H] matmul a step instead of three."""
     fused = net.apply(params, inputs, method=ActorCritic.features)  # [T, ..., F]
     gru = params["params"]["gru"]
-    dense = lambda x, name: x @ gru[name]["kernel"] + gru[name].get("bias", 0.0)  # noqa: E731
+    dense = lambda x, name: x @ gru[name]["kernel"] + gru[name]["bias"]  # noqa: E731
     x_r, x_z, x_n = dense(fused, "ir"), dense(fused, "iz"), dense(fused, "in")
     h_kernel = jnp.concatenate([gru["hr"]["kernel"], gru["hz"]["kernel"], gru["hn"]["kernel"]], axis=-1)
     h_size = h_kernel.shape[0]

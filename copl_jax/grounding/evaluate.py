@@ -390,7 +390,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     Path(cfg.out).write_text(report(frames, rewards, meta, cfg.images))
     figures = summary(frames, rewards)
     if cfg.update_manifest:
-        write_manifest(directory, dict(manifest, evaluation=figures))
+        # A frames-only run (rewards=false) keeps the reward correlations an earlier full run recorded.
+        earlier = manifest.get("evaluation", {}).get("spearman", {})
+        recorded = figures if cfg.rewards else dict(figures, spearman=earlier)
+        write_manifest(directory, dict(manifest, evaluation=recorded))
     print(Path(cfg.out).read_text())
     return figures
 
