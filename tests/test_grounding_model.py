@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from copl_jax.grounding import clip, confidence, prompts, targets, tokenizer
-from copl_jax.grounding.layers import LAYER_NORM_EPS, attention
+from copl_jax.grounding.layers import LAYER_NORM_EPS, Mlp, attention, shrink_mlp
 from copl_jax.grounding.temporal import TemporalConfig, encode_clip, init_temporal, temporal_single
 from copl_jax.grounding.text import TextConfig
-from copl_jax.grounding.vit import ViTConfig, encode_image, encode_image_with_intermediates, init_vit
+from copl_jax.grounding.vit import (ViTConfig, _patchify, coarsen_patches, encode_image, encode_image_with_intermediates,
+                                    init_vit)
 from copl_jax.world import BIOME_NAMES, BLOCK_NAMES, CLASS_NAMES, ITEM_NAMES, MOB_NAMES, TASKS
 
 D = 8
@@ -125,6 +126,52 @@ def test_encode_image_shapes_under_jit_and_vmap(vit_params):
     np.testing.assert_allclose(v_image, image_emb, atol=1e-5)
     np.testing.assert_allclose(v_patch, patch_emb, atol=1e-5)
     chex.assert_tree_all_finite((image_emb, patch_emb))
+
+
+def test_coarsen_patches_averages_the_fine_patch_embeddings():
+    fine_cfg = ViTConfig(image_hw=(8, 16), patch=2, width=16, depth=2, heads=2, embed_dim=D)  # 4 x 8 grid
+    fine = init_vit(jax.random.key(3), fine_cfg)
+    coarse = coarsen_patches(fine, 4)  # 2 x 4 grid
+    assert coarse.config.grid == (2, 4) and coarse.config.width == fine_cfg.width
+    rgb = _rng(4).integers(0, 256, (1, 8, 16, 3), dtype=np.uint8)
+    x = (rgb / 255.0 - np.asarray(fine_cfg.pixel_mean)) / np.asarray(fine_cfg.pixel_std)
+
+    def embed(p, patch):
+        e = p.weights["patch_embedding"]
+        return np.asarray(_patchify(jnp.asarray(x, jnp.float32), patch)) @ np.asarray(e["kernel"]) + e["bias"]
+
+    fine_tokens = embed(fine, 2).reshape(4, 8, -1)
+    pooled = fine_tokens.reshape(2, 2, 4, 2, -1).mean((1, 3)).reshape(8, -1)
+    np.testing.assert_allclose(embed(coarse, 4)[0], pooled, rtol=1e-5, atol=1e-5)
+    fine_pos = np.asarray(fine.weights["pos_embedding"])[0]
+    coarse_pos = np.asarray(coarse.weights["pos_embedding"])[0]
+    np.testing.assert_array_equal(coarse_pos[0], fine_pos[0])  # CLS
+    np.testing.assert_allclose(coarse_pos[1:], fine_pos[1:].reshape(2, 2, 4, 2, -1).mean((1, 3)).reshape(8, -1),
+                               rtol=1e-6, atol=1e-6)
+    assert _encode_image(coarse, rgb)[1].shape == (1, 2, 4, D)
+    for bad in (3, 1):
+        with pytest.raises(ValueError, match="multiple"):
+            coarsen_patches(fine, bad)
+
+
+@pytest.mark.parametrize("feed_forward", ["gelu", "swiglu"])
+def test_shrink_mlp_keeps_the_strongest_units(feed_forward):
+    mlp = Mlp(width=6, hidden=8, feed_forward=feed_forward)
+    x = _normal(5, (3, 6))
+    weights = jax.tree.map(np.asarray, mlp.init(jax.random.key(0), x)["params"])
+    w_out = weights["fc_out"]["kernel"].copy()
+    w_out[[1, 4, 6]] *= 10.0  # the three units with by far the largest output weights
+    weights["fc_out"]["kernel"] = w_out
+    small = shrink_mlp(weights, 3, feed_forward)
+    assert small["fc_out"]["kernel"].shape == (3, 6)
+    assert small["fc_in"]["kernel"].shape == (6, 6 if feed_forward == "swiglu" else 3)
+    # the narrow MLP is the wide one with every other unit's output cut
+    cut = dict(weights, fc_out=dict(weights["fc_out"], kernel=w_out * np.isin(np.arange(8), [1, 4, 6])[:, None]))
+    narrow = Mlp(width=6, hidden=3, feed_forward=feed_forward)
+    np.testing.assert_allclose(narrow.apply({"params": small}, x), mlp.apply({"params": cut}, x), rtol=1e-5,
+                               atol=1e-5)
+    with pytest.raises(ValueError, match="hidden=9"):
+        shrink_mlp(weights, 9, feed_forward)
 
 
 def test_wrong_image_size_is_refused(vit_params):

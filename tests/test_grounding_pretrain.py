@@ -3,6 +3,7 @@ a minute on the project's 2-core CPU)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -14,7 +15,7 @@ from copl_jax.grounding import clip, data, evaluate, pretrain, pretrained
 from copl_jax.grounding.temporal import TemporalConfig
 from copl_jax.grounding.text import TextConfig
 from copl_jax.grounding.tokenizer import EOS_ID, WORD_ID, split_words
-from copl_jax.grounding.vit import ViTConfig
+from copl_jax.grounding.vit import ViTConfig, coarsen_patches
 
 D = 8
 TINY = clip.GroundingConfig(
@@ -292,6 +293,45 @@ def test_grounding_metrics_on_hand_made_maps():
     assert s["detection"] == pytest.approx(1.0)
     assert s["false_positive"] == pytest.approx(1 / 4)
     assert s["iou"] == pytest.approx(0.5)
+
+
+def test_a_coarse_model_is_judged_on_the_fine_grid():
+    fine = clip.GroundingConfig(image=ViTConfig(image_hw=(8, 16), patch=2, width=8, depth=1, heads=1, mlp_ratio=2,
+                                                embed_dim=D), temporal=TINY.temporal, text=TINY.text)
+    params = clip.init_grounding(jax.random.key(2), fine)
+    params = params.replace(image=coarsen_patches(params.image, 4))
+    assert evaluate.truth_patch_for(params) == 4 and evaluate.truth_patch_for(params, 2) == 2
+    for bad in (3, -1):
+        with pytest.raises(ValueError, match="truth_patch"):
+            evaluate.truth_patch_for(params, bad)
+    words = clip.target_embeddings(params, evaluate.EVAL_TARGETS[:2])
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (2, 8, 16, 3), dtype=np.uint8)
+    seg = rng.integers(0, 8, (2, 8, 16)).astype(np.int32)
+    ids = np.stack([evaluate._class_ids(w) for w in evaluate.EVAL_TARGETS[:2]])
+    _, conf4, den4, frac4 = evaluate._frame_outputs(params, words, rgb, seg, ids, 4)
+    _, conf2, den2, frac2 = evaluate._frame_outputs(params, words, rgb, seg, ids, 2)
+    assert den4.shape == (2, 2, 2, 4) and den2.shape == (2, 2, 4, 8) == frac2.shape
+    np.testing.assert_array_equal(den2, np.repeat(np.repeat(den4, 2, -2), 2, -1))
+    # each coarse patch's truth is the mean of the four fine patches it covers
+    np.testing.assert_allclose(frac4, np.asarray(frac2).reshape(2, 2, 2, 2, 4, 2).mean((3, 5)), atol=1e-6)
+
+
+def test_init_may_only_coarsen_the_patches(tmp_path):
+    params = clip.init_grounding(jax.random.key(0), TINY)
+    wider = clip.GroundingConfig(image=ViTConfig(image_hw=(8, 12), patch=4, width=16, depth=1, heads=1,
+                                                 mlp_ratio=2, embed_dim=D), temporal=TINY.temporal, text=TINY.text)
+    with pytest.raises(ValueError, match="coarser patch"):
+        pretrain._adapt_init(params, wider, "x")
+    assert pretrain._adapt_init(params, TINY, "x") is params
+    narrow = clip.GroundingConfig(image=dataclasses.replace(TINY.image, mlp_ratio=1),
+                                  temporal=dataclasses.replace(TINY.temporal, mlp_ratio=1), text=TINY.text)
+    shrunk = pretrain._adapt_init(params, narrow, "x")
+    assert shrunk.config == narrow
+    assert shrunk.image.weights["block0"]["mlp"]["fc_out"]["kernel"].shape == (8, D)
+    assert shrunk.temporal.weights["block0"]["mlp"]["fc_in"]["kernel"].shape == (D, 2 * D)
+    with pytest.raises(ValueError, match="narrower feed-forwards"):  # wider is not reachable
+        pretrain._adapt_init(shrunk, TINY, "x")
 
 
 def test_windows_pad_at_episode_start():

@@ -123,19 +123,37 @@ def _class_ids(word: str, size: int = 4) -> np.ndarray:
     return np.array(ids + [-1] * (size - len(ids)), np.int32)
 
 
-@jax.jit
-def _frame_outputs(params: GroundingParams, words, rgb, seg, class_ids):
+@partial(jax.jit, static_argnames="truth_patch")
+def _frame_outputs(params: GroundingParams, words, rgb, seg, class_ids, truth_patch: int):
     image_emb, patch_emb = encode_frames(params, rgb)
     maps = jax.vmap(lambda i: task_confidence_maps(patch_emb, words, i))(jnp.arange(len(words.targets)))
-    patch = params.image.config.patch
-    fractions = jax.vmap(lambda ids: oracle_confidence_map(seg, ids, patch))(class_ids)
-    return image_emb, maps.confidence, denoise(*maps), fractions
+    conf, den = maps.confidence, denoise(*maps)
+    r = params.image.config.patch // truth_patch
+    if r > 1:  # a coarse model judged on the fine grid: each of its patches marks the r x r fine ones it covers
+        conf, den = (jnp.repeat(jnp.repeat(m, r, axis=-2), r, axis=-1) for m in (conf, den))
+    fractions = jax.vmap(lambda ids: oracle_confidence_map(seg, ids, truth_patch))(class_ids)
+    return image_emb, conf, den, fractions
+
+
+def truth_patch_for(params: GroundingParams, truth_patch: int = 0) -> int:
+    """The patch size of the ground truth: the model's own (0), or a finer one that divides it."""
+    own = params.image.config.patch
+    if truth_patch == 0:
+        return own
+    if truth_patch < 1 or own % truth_patch:
+        raise ValueError(f"truth_patch={truth_patch}: accepted 0 (the model's own {own}-pixel patches) or a "
+                         f"divisor of {own}")
+    return truth_patch
 
 
 def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED, chunk: int = 128,
-                    pool_size: int = 8) -> dict[str, Any]:
-    """Detection / false positives / IoU per target and zero-shot animal classification on random scenes."""
+                    pool_size: int = 8, truth_patch: int = 0) -> dict[str, Any]:
+    """Detection / false positives / IoU per target and zero-shot animal classification on random scenes.
+
+    ``truth_patch``: judge on a grid of patches this size instead of the model's own (``truth_patch_for``), so that
+    a coarse model is measured against the same objects (those covering one fine patch) as a fine one."""
     cfg = params.image.config
+    truth_patch = truth_patch_for(params, truth_patch)
     worlds = data.make_scene_worlds(seed, pool_size, image_hw=cfg.image_hw)
     words = target_embeddings(params, EVAL_TARGETS)
     class_ids = jnp.asarray(np.stack([_class_ids(w) for w in EVAL_TARGETS]))
@@ -147,7 +165,7 @@ def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED,
     key = jax.random.PRNGKey(seed)
     for i in range((frames + chunk - 1) // chunk):
         scenes = sample(jax.random.fold_in(key, i))
-        image_emb, conf, den, frac = _frame_outputs(params, words, scenes.rgb, scenes.seg, class_ids)
+        image_emb, conf, den, frac = _frame_outputs(params, words, scenes.rgb, scenes.seg, class_ids, truth_patch)
         conf, den, frac = np.asarray(conf), np.asarray(den), np.asarray(frac)
         for j, w in enumerate(EVAL_TARGETS):
             counts[w].append(grounding_counts(den[j], frac[j]))
@@ -155,7 +173,7 @@ def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED,
             keep = {"rgb": np.asarray(scenes.rgb), "confidence": conf, "denoised": den, "fraction": frac}
         # zero-shot: frames where exactly one kind of animal covers at least a patch of pixels
         pixels = np.asarray(data.word_pixel_counts(scenes.seg))[:, [data.VOCAB_WORDS.index(a) for a in ANIMALS]]
-        shown = pixels >= cfg.patch ** 2
+        shown = pixels >= truth_patch ** 2
         single = shown.sum(-1) == 1
         video = np.asarray(encode_video(params, image_emb[:, None]))
         sims = _unit_np(video) @ _unit_np(np.asarray(animal_text)).T
@@ -170,7 +188,7 @@ def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED,
                       "per_animal": {a: float((p[t == k] == k).mean()) if (t == k).any() else float("nan")
                                      for k, a in enumerate(ANIMALS)}}
     return {"per_word": per_word, "classification": classification, "examples": keep,
-            "frames": frames, "seed": seed}
+            "frames": frames, "seed": seed, "truth_patch": truth_patch}
 
 
 def _unit_np(x):
@@ -310,7 +328,8 @@ def report(frames: dict[str, Any], rewards: dict[str, Any], meta: dict[str, Any]
              f"Weights: `{meta['weights']}` ({meta.get('steps', '?')} pretraining steps). Frames: {frames['frames']} "
              f"random scenes on terrain seed {frames['seed']} (pretraining used seed {data.PRETRAIN_SEED}); "
              f"episodes: expert hunting on seed {meta['seed']}. Made by `{meta['command']}` in "
-             f"{meta['wall_s']:.0f} s.", "",
+             f"{meta['wall_s']:.0f} s. Ground truth on {frames['truth_patch']}-pixel patches (the model's own: "
+             f"{meta['patch']}).", "",
              "Goals: detection >= 90 %, false-positive patches <= 5 %, IoU >= 0.5 (misses in **bold**).", "",
              "| target | split | objects | detection | false-positive patches | IoU |", "|---|---|---|---|---|---|"]
     for split, words in (("RL-seen", SEEN_TARGETS), ("RL-unseen", UNSEEN_TARGETS)):
@@ -361,11 +380,12 @@ class EvalConfig:
     images: str = "docs/images/grounding"
     update_manifest: bool = True  # write the figures into the weights' manifest
     rewards: bool = True  # the expert-episode correlations (false: frames only, for quick comparisons)
+    truth_patch: int = 0  # ground-truth patch size in pixels; 0 = the model's own (4: judge a 5 x 8 model at 10 x 16)
 
 
 def summary(frames: dict[str, Any], rewards: dict[str, Any]) -> dict[str, Any]:
     """The figures a manifest records."""
-    return {"seed": frames["seed"], "frames": frames["frames"],
+    return {"seed": frames["seed"], "frames": frames["frames"], "truth_patch": frames["truth_patch"],
             "per_word": frames["per_word"], "classification": frames["classification"],
             "spearman": rewards}
 
@@ -379,12 +399,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     params = load_pretrained(directory)
     manifest = read_manifest(directory)
     t0 = time.time()
-    frames = evaluate_frames(params, cfg.frames, cfg.seed)
+    frames = evaluate_frames(params, cfg.frames, cfg.seed, truth_patch=cfg.truth_patch)
     rewards = evaluate_rewards(params, cfg.episodes, cfg.steps, cfg.seed) if cfg.rewards else {}
     if cfg.images:
         save_pictures(frames["examples"], Path(cfg.images))
     argv_text = " ".join(sys.argv[1:] if argv is None else argv)
     meta = {"weights": str(directory), "steps": manifest.get("steps"), "seed": cfg.seed,
+            "patch": params.image.config.patch,
             "command": f"python -m copl_jax.grounding.evaluate {argv_text}".strip(), "wall_s": time.time() - t0}
     Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
     Path(cfg.out).write_text(report(frames, rewards, meta, cfg.images))

@@ -95,6 +95,23 @@ class Mlp(nn.Module):
         return nn.Dense(self.width, name="fc_out")(h)
 
 
+def shrink_mlp(mlp: dict, hidden: int, feed_forward: FeedForward = "gelu") -> dict:
+    """An ``Mlp``'s weights with only ``hidden`` of its hidden units: a warm start for a narrower feed-forward.
+
+    Keeps the units whose input and output weights have the largest product of norms (a unit's largest possible
+    contribution), in their original order; a SwiGLU unit keeps its value and gate columns together."""
+    w_in, b_in = mlp["fc_in"]["kernel"], mlp["fc_in"]["bias"]
+    w_out = mlp["fc_out"]["kernel"]
+    old = w_out.shape[0]
+    if not 1 <= hidden <= old:
+        raise ValueError(f"hidden={hidden}: accepted 1 to the MLP's own {old} units")
+    score = jnp.linalg.norm(w_in[:, :old], axis=0) * jnp.linalg.norm(w_out, axis=1)
+    keep = jnp.sort(jnp.argsort(-score)[:hidden])
+    cols = jnp.concatenate([keep, keep + old]) if feed_forward == "swiglu" else keep
+    return {"fc_in": {"kernel": w_in[:, cols], "bias": b_in[cols]},
+            "fc_out": {"kernel": w_out[keep], "bias": mlp["fc_out"]["bias"]}}
+
+
 class EncoderBlock(nn.Module):
     """Pre-LN transformer block: ``x + attn(ln_1(x))``, then ``+ mlp(ln_2(.))``, with two extra read-outs."""
 

@@ -56,15 +56,16 @@ import orbax.checkpoint as ocp
 from flax import struct
 
 from copl_jax.grounding import data
-from copl_jax.grounding.clip import (GROUNDING_CONFIGS, LOGIT_SCALE_MAX, GroundingParams, clamped_logit_scale,
-                                     encode_frames, encode_text, encode_video, init_grounding)
+from copl_jax.grounding.clip import (GROUNDING_CONFIGS, LOGIT_SCALE_MAX, GroundingConfig, GroundingParams,
+                                     clamped_logit_scale, encode_frames, encode_text, encode_video, init_grounding)
+from copl_jax.grounding.layers import shrink_mlp
 from copl_jax.grounding.prompts import NUM_TEMPLATES, template_tokens
-from copl_jax.grounding.vit import encode_image
+from copl_jax.grounding.vit import coarsen_patches, encode_image
 
 
 @dataclasses.dataclass(frozen=True)
 class PretrainConfig:
-    model: str = "40x64/p4"  # a GROUNDING_CONFIGS name
+    model: str = ""  # a GROUNDING_CONFIGS name; "" = init's own config, or DEFAULT_MODEL without init
     steps: int = 2500
     batch: int = 64  # scenes per step
     lr: float = 1e-3
@@ -109,7 +110,7 @@ class PretrainConfig:
     init: str = ""  # a weights directory (grounding.npz + manifest.json) to start from instead of a fresh init
 
     def __post_init__(self):
-        if self.model not in GROUNDING_CONFIGS:
+        if self.model and self.model not in GROUNDING_CONFIGS:
             raise ValueError(f"unknown model {self.model!r}; accepted: {', '.join(GROUNDING_CONFIGS)}")
         if self.regions < 1:
             raise ValueError(f"regions={self.regions}; accepted: an integer >= 1 that divides the patch grid")
@@ -117,6 +118,44 @@ class PretrainConfig:
         # checked again by data.sample_scenes for library callers; here so a bad command line fails before setup
         data.check_probabilities(**{name: getattr(self, name)
                                     for name in ("aerial_prob", "zoom_fraction", "near_prob", "zoom_aim_prob")})
+
+
+DEFAULT_MODEL = "40x64/p4"
+
+
+def _adapt_init(params: GroundingParams, want: GroundingConfig, init: str) -> GroundingParams:
+    """The init's weights reshaped for the towers ``want`` asks for: the same ones, or ones that differ only in
+    coarser image patches (``vit.coarsen_patches``) and narrower feed-forwards (``layers.shrink_mlp``)."""
+    have = params.config
+    if have == want:
+        return params
+    image, temporal = have.image, have.temporal
+    reachable = dataclasses.replace(have, image=dataclasses.replace(image, patch=want.image.patch,
+                                                                    mlp_ratio=want.image.mlp_ratio),
+                                    temporal=dataclasses.replace(temporal, mlp_ratio=want.temporal.mlp_ratio))
+    if (reachable != want or want.image.patch % image.patch or want.image.mlp_ratio > image.mlp_ratio
+            or want.temporal.mlp_ratio > temporal.mlp_ratio):
+        raise ValueError(f"init={init} holds towers that differ from the requested ones in more than a coarser "
+                         f"patch size or narrower feed-forwards: {have} vs {want}; accepted: model= unset (the "
+                         f"init's own) or such a model")
+    if want.image.patch != image.patch:
+        params = params.replace(image=coarsen_patches(params.image, want.image.patch))
+    if want.image.mlp_ratio != image.mlp_ratio:
+        params = params.replace(image=_shrink_tower(params.image, image.depth, want.image, "gelu"))
+    if want.temporal.mlp_ratio != temporal.mlp_ratio:
+        params = params.replace(temporal=_shrink_tower(params.temporal, temporal.depth, want.temporal, "swiglu"))
+    return params
+
+
+def _shrink_tower(tower, depth: int, config, feed_forward: str):
+    """A ViT or temporal tower with every block's MLP cut to ``config.mlp_ratio`` (``config`` the new one)."""
+    hidden = config.mlp_ratio * (config.width if hasattr(config, "width") else config.embed_dim)
+    weights = dict(tower.weights)
+    for i in range(depth):
+        block = dict(weights[f"block{i}"])
+        block["mlp"] = shrink_mlp(block["mlp"], hidden, feed_forward)
+        weights[f"block{i}"] = block
+    return tower.replace(config=config, weights=weights)
 
 
 def parse_grid(text: str) -> tuple[int, int]:
@@ -152,14 +191,15 @@ def make_optimizer(cfg: PretrainConfig) -> optax.GradientTransformation:
 
 
 def init_state(cfg: PretrainConfig, model_config=None) -> TrainState:
-    model_config = model_config or GROUNDING_CONFIGS[cfg.model]
     k_model, k_data = jax.random.split(jax.random.PRNGKey(cfg.seed))
     if cfg.init:
         from copl_jax.grounding.pretrained import load_pretrained
 
         params = load_pretrained(cfg.init)
+        if cfg.model:  # a coarser grid than the init's: warm-start it (vit.coarsen_patches); else they must match
+            params = _adapt_init(params, GROUNDING_CONFIGS[cfg.model], cfg.init)
     else:
-        params = init_grounding(k_model, model_config)
+        params = init_grounding(k_model, model_config or GROUNDING_CONFIGS[cfg.model or DEFAULT_MODEL])
     mil = MilHead(jnp.float32(cfg.mil_scale_init), jnp.float32(cfg.mil_bias_init))
     return TrainState(jnp.int32(0), params, mil, make_optimizer(cfg).init((params, mil)), k_data)
 
@@ -342,8 +382,9 @@ def frame_losses(params: GroundingParams, mil_head: MilHead, scenes: data.Scenes
              "explain": explain_loss(patch_emb, word_emb, scale, scenes.labels, scenes.known),
              "sparsity": sparsity_loss(patch_emb, word_emb, scale, scenes.labels, jnp.asarray(data.IS_OBJECT)),
              "expand": expand_loss(patch_emb, word_emb, scale, scenes.labels, jnp.asarray(data.IS_STUFF),
-                                   cfg.expand_sharpness),
-             "region": region_terms(cfg.regions)}
+                                   cfg.expand_sharpness)}
+    if cfg.region_weight:  # off for a grid the coarse crops do not divide (5 x 8 has no 2 x 2 crops)
+        terms["region"] = region_terms(cfg.regions)
     if cfg.fine_region_weight:
         terms["fine_region"] = region_terms(parse_grid(cfg.fine_regions))
     if cfg.area_weight:
@@ -379,8 +420,9 @@ def train_step(cfg: PretrainConfig, envs: tuple, state: TrainState, static: Step
         terms = frame_losses(params, head, scenes, word_emb, cfg)
         total = (cfg.clip_weight * terms["clip"] + cfg.mil_weight * terms["mil"]
                  + cfg.readout_weight * terms["readout"] + cfg.explain_weight * terms["explain"]
-                 + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"]
-                 + cfg.region_weight * terms["region"])
+                 + cfg.sparsity_weight * terms["sparsity"] + cfg.expand_weight * terms["expand"])
+        if cfg.region_weight:
+            total = total + cfg.region_weight * terms["region"]
         if cfg.fine_region_weight:
             total = total + cfg.fine_region_weight * terms["fine_region"]
         if cfg.area_weight:

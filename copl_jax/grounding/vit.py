@@ -139,6 +139,33 @@ def init_vit(key: jax.Array, config: ViTConfig = DEFAULT_VIT) -> ViTParams:
     return ViTParams(config, jax.jit(ViT(config).init)(key, dummy)["params"])  # jitted: eager init is ~10x slower
 
 
+def coarsen_patches(params: ViTParams, patch: int) -> ViTParams:
+    """The same tower on ``patch``-pixel patches, an integer multiple of its own: a warm start for a coarser grid.
+
+    Each coarse patch's embedding starts as the mean of the embeddings of the fine patches it covers (the fine
+    kernel tiled over the coarse patch, divided by their number), and each coarse position embedding as the mean of
+    the fine ones it covers; CLS, the blocks and the projection are kept. Pretraining must still adapt the blocks to
+    tokens that average several fine patches; this only spares it from learning the pixels again."""
+    cfg = params.config
+    if patch % cfg.patch or patch < cfg.patch:
+        raise ValueError(f"patch={patch}: must be a multiple of the tower's own patch size {cfg.patch}")
+    new = dataclasses.replace(cfg, patch=patch)  # checks that the image divides into the new patches
+    r = patch // cfg.patch
+    w = dict(params.weights)
+    embed = dict(w["patch_embedding"])
+    kernel = embed["kernel"].reshape(cfg.patch, cfg.patch, 3, cfg.width)
+    # coarse pixel (y, x) lies at (y mod p, x mod p) of its fine patch
+    tiled = jnp.tile(kernel, (r, r, 1, 1)) / (r * r)
+    embed["kernel"] = tiled.reshape(patch * patch * 3, cfg.width)
+    w["patch_embedding"] = embed
+    (hp, wp), (nh, nw) = cfg.grid, new.grid
+    pos = w["pos_embedding"]
+    grid_pos = pos[:, 1:].reshape(1, nh, r, nw, r, cfg.width).mean((2, 4)).reshape(1, nh * nw, cfg.width)
+    assert (hp, wp) == (nh * r, nw * r)
+    w["pos_embedding"] = jnp.concatenate([pos[:, :1], grid_pos], axis=1)
+    return ViTParams(new, w)
+
+
 def encode_image_with_intermediates(params: ViTParams, rgb: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
     """rgb uint8[..., H, W, 3] -> (image_emb float[..., D], out): see ``ViT`` for the names in ``out``."""
     return ViT(params.config).apply({"params": params.weights}, rgb)
