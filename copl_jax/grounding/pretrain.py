@@ -141,17 +141,18 @@ def _adapt_init(params: GroundingParams, want: GroundingConfig, init: str) -> Gr
     if want.image.patch != image.patch:
         params = params.replace(image=coarsen_patches(params.image, want.image.patch))
     if want.image.mlp_ratio != image.mlp_ratio:
-        params = params.replace(image=_shrink_tower(params.image, image.depth, want.image, "gelu"))
+        hidden = want.image.mlp_ratio * want.image.width
+        params = params.replace(image=_shrink_tower(params.image, want.image, hidden, "gelu"))
     if want.temporal.mlp_ratio != temporal.mlp_ratio:
-        params = params.replace(temporal=_shrink_tower(params.temporal, temporal.depth, want.temporal, "swiglu"))
+        hidden = want.temporal.mlp_ratio * want.temporal.embed_dim
+        params = params.replace(temporal=_shrink_tower(params.temporal, want.temporal, hidden, "swiglu"))
     return params
 
 
-def _shrink_tower(tower, depth: int, config, feed_forward: str):
-    """A ViT or temporal tower with every block's MLP cut to ``config.mlp_ratio`` (``config`` the new one)."""
-    hidden = config.mlp_ratio * (config.width if hasattr(config, "width") else config.embed_dim)
+def _shrink_tower(tower, config, hidden: int, feed_forward: str):
+    """A ViT or temporal tower with every block's MLP cut to ``hidden`` units; ``config`` is the new one."""
     weights = dict(tower.weights)
-    for i in range(depth):
+    for i in range(config.depth):
         block = dict(weights[f"block{i}"])
         block["mlp"] = shrink_mlp(block["mlp"], hidden, feed_forward)
         weights[f"block{i}"] = block
@@ -196,7 +197,7 @@ def init_state(cfg: PretrainConfig, model_config=None) -> TrainState:
         from copl_jax.grounding.pretrained import load_pretrained
 
         params = load_pretrained(cfg.init)
-        if cfg.model:  # a coarser grid than the init's: warm-start it (vit.coarsen_patches); else they must match
+        if cfg.model:  # a cheaper model than the init's (coarser patches, narrower MLPs): reshape it first
             params = _adapt_init(params, GROUNDING_CONFIGS[cfg.model], cfg.init)
     else:
         params = init_grounding(k_model, model_config or GROUNDING_CONFIGS[cfg.model or DEFAULT_MODEL])

@@ -158,10 +158,9 @@ def coarsen_patches(params: ViTParams, patch: int) -> ViTParams:
     tiled = jnp.tile(kernel, (r, r, 1, 1)) / (r * r)
     embed["kernel"] = tiled.reshape(patch * patch * 3, cfg.width)
     w["patch_embedding"] = embed
-    (hp, wp), (nh, nw) = cfg.grid, new.grid
+    nh, nw = new.grid
     pos = w["pos_embedding"]
     grid_pos = pos[:, 1:].reshape(1, nh, r, nw, r, cfg.width).mean((2, 4)).reshape(1, nh * nw, cfg.width)
-    assert (hp, wp) == (nh * r, nw * r)
     w["pos_embedding"] = jnp.concatenate([pos[:, :1], grid_pos], axis=1)
     return ViTParams(new, w)
 
