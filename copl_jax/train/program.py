@@ -1,4 +1,4 @@
-"""The training program: rollout scan + GAE + PPO epochs, K updates per jitted call, seeds vmapped.
+"""The training program: rollout scan + GAE + PPO epochs, K updates per jitted call, seeds vmapped (if several).
 
     trainer = Trainer(run_config)
     runner = trainer.init_seeds()               # RunnerState with a leading seed axis
@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import chex
@@ -24,6 +25,7 @@ from copl_jax.train.config import RunConfig
 from copl_jax.train.rollout import (EnvCarry, NoveltyPredictor, NoveltyState, Stepper, make_grounder,
                                     task_rep_dim)
 from copl_jax.world.env import make
+from copl_jax.world.tasks import check_task_name
 
 NOVELTY_LR = 1e-4
 
@@ -57,11 +59,15 @@ class Trainer:
             raise ValueError(f"world.image_height x image_width = {w.image_height} x {w.image_width} does not match "
                              f"the grounding model's input {vit.image_hw[0]} x {vit.image_hw[1]}; accepted: "
                              f"{vit.image_hw[0]} x {vit.image_hw[1]} (or load another grounding model)")
-        self.env, self.env_params = make(cfg.env, render=True, world_size=w.world_size, pool_size=w.pool_size,
-                                         image_height=w.image_height, image_width=w.image_width, seed=w.seed)
-        self.grid = (vit.image_hw[0] // vit.patch, vit.image_hw[1] // vit.patch)
-        self.grounder = make_grounder(gparams, self.env.instructions, self.grid, cfg.kernel_sigma,
-                                      oracle=cfg.grounding == "oracle")
+        # The terrain pools (one XLA program, ~3 s) are built on a second thread while this one embeds the text
+        # side (~4 s): XLA compiles and runs without the GIL, so a cold start saves most of the shorter of the two.
+        with ThreadPoolExecutor(1) as pool:
+            world = pool.submit(make, cfg.env, render=True, world_size=w.world_size, pool_size=w.pool_size,
+                                image_height=w.image_height, image_width=w.image_width, seed=w.seed)
+            self.grid = (vit.image_hw[0] // vit.patch, vit.image_hw[1] // vit.patch)
+            self.grounder = make_grounder(gparams, check_task_name(cfg.env), self.grid, cfg.kernel_sigma,
+                                          oracle=cfg.grounding == "oracle")
+            self.env, self.env_params = world.result()
         self.agent_config = AgentConfig(task_rep=cfg.task_rep, task_rep_dim=task_rep_dim(self.grounder, cfg.task_rep,
                                                                                          self.grid),
                                         num_tasks=agent_num_tasks or len(self.env.instructions))
@@ -71,7 +77,7 @@ class Trainer:
         self.novelty_net = NoveltyPredictor(self.embed_dim)
         self.novelty_optimizer = optax.adam(NOVELTY_LR)
         self.stepper = self.make_stepper(self.env_params, self.grounder)
-        self._chunk_jit = jax.jit(jax.vmap(self.chunk_one), donate_argnums=0)
+        self._chunk_jit = jax.jit(over_seeds(self.chunk_one, cfg.seeds), donate_argnums=0)
         # lax.map, not vmap, over seeds: a vmapped orthogonal init is a batched QR, which jaxlib's CPU LAPACK
         # kernel splits over XLA's intra-op thread pool from inside that pool; with 2 cores the pool's threads
         # both wait on their own subtasks and the program never finishes (seen with seeds=2 on this machine).
@@ -111,29 +117,36 @@ class Trainer:
 
     def compile(self, init: bool = True, parallel: bool = True) -> dict:
         """Compile the chunk program (and the init program, unless ``init=False``, e.g. when resuming) ahead of
-        the first call, both at once: XLA compiles without the GIL, so the init program's compile hides behind
-        the chunk's on a second core. Later ``init_seeds``/``chunk`` calls use the executables. Returns seconds
-        per program (compile time, measured from the common start); ``parallel=False`` compiles one after the
-        other (benchmarks/bench_startup.py compares the two)."""
-        from concurrent.futures import ThreadPoolExecutor
+        the first call. Later ``init_seeds``/``chunk`` calls use the executables. Returns seconds per program
+        (measured from the common start); ``parallel=False`` compiles one after the other
+        (benchmarks/bench_startup.py compares the two).
 
+        In parallel, the chunk program is traced first and XLA-compiles on a second thread (without the GIL) while
+        this one traces and compiles the init program. Tracing both at once made them share the GIL, and the init's
+        compile then also overlapped the chunk's multi-threaded compile for longer: 50 s to both compiled against
+        42.5 s this way (two cold starts each, 2-core machine)."""
         t0 = time.perf_counter()
-        jobs = {"chunk": (self._chunk_jit, self.abstract_runner())} if self._chunk is self._chunk_jit else {}
-        if init and self._init is self._init_jit:
-            jobs["init"] = (self._init_jit, self.seed_keys())
+        want_chunk = self._chunk is self._chunk_jit
+        want_init = init and self._init is self._init_jit
+        seconds = {}
 
-        def timed(fn, arg):
-            compiled = fn.lower(arg).compile()
-            return compiled, time.perf_counter() - t0
+        def timed(name, lowered):
+            compiled = lowered.compile()
+            seconds[name] = time.perf_counter() - t0
+            return compiled
 
-        with ThreadPoolExecutor(max(len(jobs), 1) if parallel else 1) as pool:
-            futures = {name: pool.submit(timed, *job) for name, job in jobs.items()}
-            done = {name: f.result() for name, f in futures.items()}
-        if "chunk" in done:
-            self._chunk = done["chunk"][0]
-        if "init" in done:
-            self._init = done["init"][0]
-        return {name: seconds for name, (_, seconds) in done.items()}
+        with ThreadPoolExecutor(1) as pool:
+            chunk = None
+            if want_chunk:
+                lowered = self._chunk_jit.lower(self.abstract_runner())
+                chunk = pool.submit(timed, "chunk", lowered) if parallel else None
+                if not parallel:
+                    self._chunk = timed("chunk", lowered)
+            if want_init:
+                self._init = timed("init", self._init_jit.lower(self.seed_keys()))
+            if chunk is not None:
+                self._chunk = chunk.result()
+        return seconds
 
     # ---------------------------------------------------------------------------------------------- phases
     def rollout(self, runner: RunnerState):
@@ -190,6 +203,20 @@ class Trainer:
     def chunk(self, runner: RunnerState):
         """``updates_per_chunk`` updates of every seed in one jitted call (the input state is donated)."""
         return self._chunk(runner)
+
+
+def over_seeds(fn, seeds: int):
+    """``fn`` on states with a leading seed axis: vmapped, or with one seed called on the squeezed state. Batching
+    the whole training program over an axis of one cost a cold start 2.9 s of tracing and 1.5 s of XLA compile
+    (4.0 + 21.1 s against 6.9 + 22.6 s), for the same results and speed."""
+    if seeds > 1:
+        return jax.vmap(fn)
+
+    def one_seed(state):
+        out = fn(jax.tree.map(lambda x: x[0], state))
+        return jax.tree.map(lambda x: x[None], out)
+
+    return one_seed
 
 
 def episode_metrics(stats, num_tasks: int) -> dict:

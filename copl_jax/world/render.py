@@ -29,7 +29,6 @@ import zlib
 from typing import NamedTuple
 
 import chex
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
@@ -518,10 +517,12 @@ def project_points(cam: Camera, points: chex.Array) -> tuple[chex.Array, chex.Ar
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def _materialize(fn, token: chex.Array):
-    """``fn()`` computed exactly once into a buffer. ``token`` is any finite traced float (the trip count is 1)."""
-    shape = jax.eval_shape(fn)
-    init = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shape)
+def _materialize(fn, token: chex.Array, shape: tuple[int, ...]):
+    """``fn()``, a uint32 array of ``shape``, computed exactly once into a buffer. ``token`` is any finite traced
+    float (the trip count is 1). The caller states the shape: finding it with ``jax.eval_shape(fn)`` traced every
+    stage twice (~1.5 s of each cold start; ``lax.optimization_barrier`` instead of the loop is no fusion boundary
+    here: the renderer ran 3.4x slower)."""
+    init = jnp.zeros(shape, jnp.uint32)
     trips = 1 + (token > jnp.float32(3e38)).astype(jnp.int32)
     return lax.fori_loop(0, trips, lambda _, __: fn(), init)
 
@@ -944,7 +945,7 @@ def _trace_objects(objs: _Objects, cam: Camera, tiles: _Tiles, view: float) -> c
                 best = jnp.where(hit, info, best)
         return _from_tiles(_pack_t(best_t, view) | best, tiles)
 
-    return _materialize(trace, cam.eye[0])
+    return _materialize(trace, cam.eye[0], (cam.height, cam.width))
 
 
 def _hash3(x, y, z) -> chex.Array:
@@ -1140,7 +1141,8 @@ def render_view(
     steps = int(math.ceil(view * math.sqrt(2.0))) + 2  # columns a diagonal ray crosses within the view distance
     dx, dy, dz = _rays(cam, (-1,))
     hits = _trace_rows(words, origin, dx, dy, dz, view, size_y, steps, image_width)
-    vox = _materialize(lambda: _resolve_hits(hits, crop, origin, dx, dy, dz, view), cam.eye[0])
+    vox = _materialize(lambda: _resolve_hits(hits, crop, origin, dx, dy, dz, view), cam.eye[0],
+                       (image_height * image_width,))
     vox = vox.reshape(image_height, image_width)
 
     objs = _gather_objects(mobs, drops)
@@ -1148,8 +1150,10 @@ def render_view(
     if objs.row.shape[0] > 0:
         tiles = _tiles(objs, cam, view)
         obj = _trace_objects(objs, cam, tiles, view)
-        obj_colour = _materialize(lambda: _colour_objects(obj, objs, cam, tiles, view), cam.eye[0])
-    shaded = _materialize(lambda: _shade(vox, obj, obj_colour, cam, origin, underwater, view), cam.eye[0])
+        obj_colour = _materialize(lambda: _colour_objects(obj, objs, cam, tiles, view), cam.eye[0],
+                                  (image_height, image_width))
+    shaded = _materialize(lambda: _shade(vox, obj, obj_colour, cam, origin, underwater, view), cam.eye[0],
+                          (image_height, image_width))
     rgb = jnp.stack([(shaded >> (8 * ch)) & jnp.uint32(0xFF) for ch in range(3)], axis=-1).astype(jnp.uint8)
     seg = (shaded >> 24).astype(jnp.int32)
     depth = _unpack_t(vox, view)
