@@ -9,7 +9,9 @@
 from __future__ import annotations
 
 import chex
+import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 FOCAL_COEF = 5.0  # lambda of the paper
@@ -25,11 +27,12 @@ def gaussian_kernel(height: int, width: int, sigma: tuple[float, float] | None =
     s1, s2 = sigma if sigma is not None else (height / 3.0, width / 3.0)
     if s1 <= 0 or s2 <= 0:
         raise ValueError(f"sigma={sigma}; accepted: two positive numbers")
-    i = jnp.arange(height, dtype=jnp.float32)[:, None]
-    j = jnp.arange(width, dtype=jnp.float32)[None, :]
+    # NumPy, then one transfer: the shapes are static, and eager jnp ops compile one program each (0.7 s cold)
+    i = np.arange(height, dtype=np.float32)[:, None]
+    j = np.arange(width, dtype=np.float32)[None, :]
     mu1, mu2 = (height - 1) / 2.0, (width - 1) / 2.0
-    k = jnp.exp(-((i - mu1) ** 2) / (2 * s1 ** 2) - ((j - mu2) ** 2) / (2 * s2 ** 2))
-    return k / jnp.max(k)
+    k = np.exp(-((i - mu1) ** 2) / (2 * s1 ** 2) - ((j - mu2) ** 2) / (2 * s2 ** 2)).astype(np.float32)
+    return jax.device_put(k / k.max())
 
 
 def focal_reward(confidence_map: chex.Array, kernel: chex.Array) -> chex.Array:

@@ -119,7 +119,7 @@ _text_embedding = jax.jit(text_embedding)
 
 def embed_words(params: GroundingParams, words: Sequence[str]) -> jax.Array:
     """float[N, D]: the unit template-ensemble embedding of each word (tokenised here, embedded in one jit call)."""
-    return _text_embedding(params, jnp.asarray(template_tokens(words, params.text.config.context_length)))
+    return _text_embedding(params, jax.device_put(template_tokens(words, params.text.config.context_length)))
 
 
 @struct.dataclass
@@ -145,11 +145,11 @@ def target_embeddings(params: GroundingParams, targets: Sequence[str],
     return TargetEmbeddings(
         targets=targets,
         negatives=negatives,
-        target=jnp.asarray(emb[[index[w] for w in targets]]),
-        negative=jnp.asarray(emb[[index[w] for w in negatives]]),
-        negative_mask=jnp.asarray(np.array([[n != t for n in negatives] for t in targets], bool).reshape(
+        target=jax.device_put(emb[[index[w] for w in targets]]),
+        negative=jax.device_put(emb[[index[w] for w in negatives]]),
+        negative_mask=jax.device_put(np.array([[n != t for n in negatives] for t in targets], bool).reshape(
             len(targets), len(negatives))),
-        logit_scale=clamped_logit_scale(params),
+        logit_scale=jax.device_put(np.minimum(np.asarray(params.logit_scale), LOGIT_SCALE_MAX).astype(np.float32)),
     )
 
 

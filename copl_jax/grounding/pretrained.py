@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from copl_jax.grounding.clip import GroundingConfig, GroundingParams, init_grounding
@@ -76,7 +75,7 @@ def unflatten_params(arrays: dict[str, np.ndarray], config: GroundingConfig) -> 
         a = arrays[name]
         if a.shape != spec.shape or a.dtype != spec.dtype:
             raise ValueError(f"{name}: stored {a.shape} {a.dtype}, config wants {spec.shape} {spec.dtype}")
-        out.append(jnp.asarray(a))
+        out.append(jax.device_put(a))  # not jnp.asarray: that compiles a program per array (~25 ms each, cold)
     return jax.tree_util.tree_unflatten(treedef, out)
 
 

@@ -98,15 +98,16 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
     prompt_lists = [clip_prompts(i) for i in instructions]
     tokens = np.concatenate([tokenize([i.text for i in instructions]),
                              tokenize([p for prompts in prompt_lists for p in prompts], truncate=True)])
-    text_emb = unit(np.asarray(encode(params, jnp.asarray(tokens))))  # one call: one compile
+    text_emb = unit(np.asarray(encode(params, jax.device_put(tokens))))  # one call: one compile
     instruction_emb = text_emb[:len(instructions)]
     prompts = text_emb[len(instructions):].reshape(len(instructions), -1, text_emb.shape[-1])
     h, w = grid
     black = np.zeros((1, *params.image.config.image_hw, 3), np.uint8)
     zero_emb = np.asarray(jax.jit(lambda p, x: clip.encode_frames(p, x)[0])(params, black))
-    return Grounder(params=params, words=words, oracle_ids=jnp.asarray(oracle_ids),
-                    task_text=jnp.asarray(np.stack([np.asarray(words.target), instruction_emb])),  # [2, N, D]
-                    prompts=jnp.asarray(prompts), zero_frame_emb=jnp.asarray(unit(zero_emb[0])),
+    # (jax.device_put, not jnp.asarray: the latter compiles a small program per array)
+    return Grounder(params=params, words=words, oracle_ids=jax.device_put(oracle_ids),
+                    task_text=jax.device_put(np.stack([np.asarray(words.target), instruction_emb])),  # [2, N, D]
+                    prompts=jax.device_put(prompts), zero_frame_emb=jax.device_put(unit(zero_emb[0])),
                     kernel=rewards.gaussian_kernel(h, w, (h / kernel_sigma, w / kernel_sigma)),
                     oracle=oracle, patch=params.image.config.patch)
 

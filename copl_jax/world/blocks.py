@@ -150,11 +150,12 @@ BIOME = {name: i for i, name in enumerate(BIOME_NAMES)}
 NUM_BIOMES = len(BIOME_NAMES)
 
 # The rule tables as JAX arrays, so jitted code can index them with traced ids (np.asarray gives them back).
-import jax.numpy as jnp  # noqa: E402
+# jax.device_put, not jnp.asarray: in this jax the latter compiles a small program per array (~25 ms each, cold).
+import jax  # noqa: E402
 
-ITEM_TOOL_CLASS, ITEM_MINING_SPEED, ITEM_ATTACK_DAMAGE = map(jnp.asarray, (ITEM_TOOL_CLASS, ITEM_MINING_SPEED,
-                                                                           ITEM_ATTACK_DAMAGE))
+ITEM_TOOL_CLASS, ITEM_MINING_SPEED, ITEM_ATTACK_DAMAGE = map(jax.device_put, (ITEM_TOOL_CLASS, ITEM_MINING_SPEED,
+                                                                              ITEM_ATTACK_DAMAGE))
 BLOCK_SOLID, BLOCK_TARGETABLE, BLOCK_OPAQUE, BLOCK_CROSS_PLANT, BLOCK_NEEDS_TOOL = map(
-    jnp.asarray, (BLOCK_SOLID, BLOCK_TARGETABLE, BLOCK_OPAQUE, BLOCK_CROSS_PLANT, BLOCK_NEEDS_TOOL))
+    jax.device_put, (BLOCK_SOLID, BLOCK_TARGETABLE, BLOCK_OPAQUE, BLOCK_CROSS_PLANT, BLOCK_NEEDS_TOOL))
 BLOCK_HARDNESS, BLOCK_TOOL_CLASS, BLOCK_DROP, BLOCK_SHEAR_DROP, BREAK_STEPS, BLOCK_COLOUR = map(
-    jnp.asarray, (BLOCK_HARDNESS, BLOCK_TOOL_CLASS, BLOCK_DROP, BLOCK_SHEAR_DROP, BREAK_STEPS, BLOCK_COLOUR))
+    jax.device_put, (BLOCK_HARDNESS, BLOCK_TOOL_CLASS, BLOCK_DROP, BLOCK_SHEAR_DROP, BREAK_STEPS, BLOCK_COLOUR))

@@ -6,7 +6,7 @@ these ids.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import jax
 import numpy as np
 
 from copl_jax.world.blocks import BLOCK_NAMES, NUM_BLOCKS
@@ -18,8 +18,8 @@ NUM_CLASSES = len(CLASS_NAMES)
 
 SKY_CLASS = 0
 # BLOCK_CLASS[block_id] -> class id (air maps to sky: a ray that sees only air sees the sky)
-BLOCK_CLASS = jnp.asarray(np.array([SKY_CLASS] + [CLASS[n] for n in BLOCK_NAMES[1:]], np.int32))
+BLOCK_CLASS = jax.device_put(np.array([SKY_CLASS] + [CLASS[n] for n in BLOCK_NAMES[1:]], np.int32))
 assert BLOCK_CLASS.shape == (NUM_BLOCKS,)
-MOB_CLASS = jnp.asarray(np.array([CLASS[n] for n in MOB_NAMES], np.int32))
+MOB_CLASS = jax.device_put(np.array([CLASS[n] for n in MOB_NAMES], np.int32))
 assert MOB_CLASS.shape == (NUM_MOB_KINDS,)
 ITEM_CLASS = CLASS["item"]

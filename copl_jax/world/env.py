@@ -237,14 +237,13 @@ def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
         raise ValueError(f"pool_size={config.pool_size}; accepted: >= 1")
     table, biomes = build_task_table(instructions, config.max_mobs)
     shape = (config.world_size, config.world_height, config.world_size)
-    pools = terrain.generate_pools([jax.random.fold_in(jax.random.PRNGKey(config.seed), BIOME[b]) for b in biomes],
-                                   [BIOME[b] for b in biomes], shape, config.pool_size)
+    pools = terrain.biome_pools(config.seed, [BIOME[b] for b in biomes], shape, config.pool_size)
     params = EnvParams(
-        terrain=jnp.stack([p.blocks for p in pools]),
-        spawn_columns=jnp.stack([p.spawn_columns for p in pools]),
-        ground_height=jnp.stack([p.ground_height for p in pools]),
-        spawnable=jnp.stack([p.spawnable for p in pools]),
-        tasks=jax.tree.map(jnp.asarray, table),
+        terrain=pools.blocks,
+        spawn_columns=pools.spawn_columns,
+        ground_height=pools.ground_height,
+        spawnable=pools.spawnable,
+        tasks=jax.tree.map(jax.device_put, table),
         success_reward=config.success_reward,
         has_block_targets=bool((table.target_block >= 0).any()),
         reach_mob=config.reach_mob,

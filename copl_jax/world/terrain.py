@@ -3,8 +3,9 @@
 ``generate_terrain(key, biome, shape)`` builds one world. ``make`` generates a pool of such worlds per biome once,
 and ``reset`` draws from the pool (see docs/design.md: generating 100k voxels on every auto-reset would cost more
 than the whole step). The biome is a traced id (its style is read from ``STYLE_TABLE``), so one compiled program
-serves every biome: ``generate_pools`` builds the pools of all of a task set's biomes in one call, which took the
-cold start of ``make`` from one compile per biome to one.
+serves every biome: ``generate_pools`` (explicit keys) and ``biome_pools`` (make's: keys from the world seed) build
+the pools of all of a task set's biomes in one call, which took the cold start of ``make`` from one compile per
+biome to one.
 """
 
 from __future__ import annotations
@@ -45,10 +46,10 @@ _PLANT_EDGES = np.array([[s.tall_grass, s.tall_grass + s.red_flower,
                           s.tall_grass + s.red_flower + s.other_flowers,
                           s.tall_grass + s.red_flower + s.other_flowers + s.mushroom] for s in _STYLES])
 STYLE_TABLE = {
-    "relief": jnp.asarray([s.relief for s in _STYLES], jnp.float32),
-    "tree_prob": jnp.asarray([s.tree_prob for s in _STYLES], jnp.float32),
-    "plant_edges": jnp.asarray(_PLANT_EDGES, jnp.float32),  # [biomes, 6]
-    "river": jnp.asarray([s.river for s in _STYLES], bool),
+    "relief": jax.device_put(np.array([s.relief for s in _STYLES], np.float32)),
+    "tree_prob": jax.device_put(np.array([s.tree_prob for s in _STYLES], np.float32)),
+    "plant_edges": jax.device_put(_PLANT_EDGES.astype(np.float32)),  # [biomes, 6]
+    "river": jax.device_put(np.array([s.river for s in _STYLES], bool)),
 }
 TREE_CELL = 6  # trees sit on a jittered grid of this pitch so canopies never overlap
 RIVER_HALF_WIDTH = 2.5
@@ -197,11 +198,29 @@ def generate_pools(keys: Sequence[jax.Array], biomes: Sequence[int], shape: tupl
     return [jax.tree.map(lambda a: a[i], stacked) for i in range(len(biomes))]
 
 
+def biome_pools(seed: int, biomes: Sequence[int], shape: tuple[int, int, int], pool_size: int) -> Terrain:
+    """The pools of ``make`` for world seed ``seed``: biome b's pool comes from ``fold_in(PRNGKey(seed), b)``.
+    Stacked: every leaf is [len(biomes), pool_size, ...]. One program: the keys are made inside it too, since each
+    eager op on the way (seeding, folding, stacking, then slicing per biome) compiled a program of its own."""
+    return _seeded_pools(jnp.int32(seed), np.asarray(biomes, np.int32), shape, pool_size)
+
+
 # Run once per process: XLA's backend optimisation (level 0 here) took 7.0 s of compiling for 0.4 s of work;
 # at level 0 it compiles in 2.3 s and runs in 0.8 s, with the same worlds.
-@partial(jax.jit, static_argnames=("shape", "pool_size"), compiler_options={"xla_backend_optimization_level": 0})
-def _pools(keys: jax.Array, biomes: jax.Array, shape: tuple[int, int, int], pool_size: int) -> Terrain:
+_ONCE = {"xla_backend_optimization_level": 0}
+
+
+def _pool_stack(keys: jax.Array, biomes: jax.Array, shape: tuple[int, int, int], pool_size: int) -> Terrain:
     def pool(key, biome):
         return jax.vmap(lambda k: generate_terrain(k, biome, shape))(jax.random.split(key, pool_size))
 
     return jax.lax.map(lambda kb: pool(*kb), (keys, biomes))
+
+
+_pools = partial(jax.jit, static_argnames=("shape", "pool_size"), compiler_options=_ONCE)(_pool_stack)
+
+
+@partial(jax.jit, static_argnames=("shape", "pool_size"), compiler_options=_ONCE)
+def _seeded_pools(seed: jax.Array, biomes: jax.Array, shape: tuple[int, int, int], pool_size: int) -> Terrain:
+    keys = jax.vmap(lambda b: jax.random.fold_in(jax.random.PRNGKey(seed), b))(biomes)
+    return _pool_stack(keys, biomes, shape, pool_size)
