@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from copl_jax.world.blocks import BIOME, BLOCK
-from copl_jax.world.terrain import SPAWN_MARGIN, generate_pool, generate_pools
+from copl_jax.world.terrain import SPAWN_MARGIN, biome_pools, generate_pool, generate_pools
 
 SHAPE = (40, 24, 40)
 
@@ -70,3 +70,16 @@ def test_all_biomes_in_one_call_give_each_biomes_own_pool(pool):
     for field in one._fields:
         np.testing.assert_array_equal(np.asarray(getattr(both[0], field)), getattr(one, field))
     assert not np.array_equal(np.asarray(both[1].blocks), one.blocks)  # another biome's style, same key
+
+
+def test_seeded_pools_are_the_pools_of_the_folded_keys():
+    """biome_pools (make's) derives biome b's key as fold_in(PRNGKey(seed), b) inside its program: the same worlds
+    as generate_pools given those keys, stacked [biomes, pool, ...]."""
+    biomes = [BIOME["plains"], BIOME["river"]]
+    stacked = biome_pools(11, biomes, SHAPE, 2)
+    pools = generate_pools([jax.random.fold_in(jax.random.PRNGKey(11), b) for b in biomes], biomes, SHAPE, 2)
+    for field in stacked._fields:
+        got = np.asarray(getattr(stacked, field))
+        assert got.shape[:2] == (2, 2), field
+        for i, p in enumerate(pools):
+            np.testing.assert_array_equal(got[i], np.asarray(getattr(p, field)), err_msg=field)
