@@ -216,13 +216,13 @@ def make_scene_worlds(seed: int = PRETRAIN_SEED, pool_size: int = 16, world_size
                       biomes: Sequence[str] = BIOME_NAMES, image_hw: tuple[int, int] = (40, 64)) -> SceneWorlds:
     """``pool_size`` worlds of each biome, generated once (make's generator, seeded by ``seed`` and the biome)."""
     shape = (world_size, world_height, world_size)
-    pools = terrain.generate_pools([jax.random.fold_in(jax.random.PRNGKey(seed), BIOME[b]) for b in biomes],
-                                   [BIOME[b] for b in biomes], shape, pool_size)
+    pools = terrain.biome_pools(seed, [BIOME[b] for b in biomes], shape, pool_size)
+    flat = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:]), pools)  # [biomes, pool, ...] -> [biomes * pool, ...]
     return SceneWorlds(
-        blocks=jnp.concatenate([p.blocks for p in pools]),
-        ground_height=jnp.concatenate([p.ground_height for p in pools]),
-        spawnable=jnp.concatenate([p.spawnable for p in pools]),
-        spawn_columns=jnp.concatenate([p.spawn_columns for p in pools]),
+        blocks=flat.blocks,
+        ground_height=flat.ground_height,
+        spawnable=flat.spawnable,
+        spawn_columns=flat.spawn_columns,
         biome=jnp.asarray(np.repeat([BIOME[b] for b in biomes], pool_size), jnp.int32),
         log_weight=jnp.asarray(np.log(np.repeat([BIOME_WEIGHT[b] for b in biomes], pool_size)), jnp.float32),
         image_height=image_hw[0],

@@ -139,8 +139,9 @@ class Trainer:
             chunk = None
             if want_chunk:
                 lowered = self._chunk_jit.lower(self.abstract_runner())
-                chunk = pool.submit(timed, "chunk", lowered) if parallel else None
-                if not parallel:
+                if parallel:
+                    chunk = pool.submit(timed, "chunk", lowered)
+                else:
                     self._chunk = timed("chunk", lowered)
             if want_init:
                 self._init = timed("init", self._init_jit.lower(self.seed_keys()))

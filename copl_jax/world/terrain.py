@@ -202,7 +202,7 @@ def biome_pools(seed: int, biomes: Sequence[int], shape: tuple[int, int, int], p
     """The pools of ``make`` for world seed ``seed``: biome b's pool comes from ``fold_in(PRNGKey(seed), b)``.
     Stacked: every leaf is [len(biomes), pool_size, ...]. One program: the keys are made inside it too, since each
     eager op on the way (seeding, folding, stacking, then slicing per biome) compiled a program of its own."""
-    return _seeded_pools(jnp.int32(seed), np.asarray(biomes, np.int32), shape, pool_size)
+    return _seeded_pools(np.int32(seed), np.asarray(biomes, np.int32), shape, pool_size)
 
 
 # Run once per process: XLA's backend optimisation (level 0 here) took 7.0 s of compiling for 0.4 s of work;
