@@ -156,6 +156,22 @@ def test_nan_stops_the_run_and_keeps_the_checkpoint(tiny_trainer, tmp_path):
     assert checkpoint_manager(tmp_path).latest_step() == 1
 
 
+def test_a_checkpoint_of_another_state_layout_is_refused_by_name(tmp_path):
+    """A checkpoint whose tree differs from the trainer's (e.g. the per-leaf Adam state of older runs) gives an
+    error naming the checkpoint and the way out, not orbax's bare structure error."""
+    import orbax.checkpoint as ocp
+
+    from copl_jax.train.run import checkpoint_manager, restore_runner
+
+    manager = checkpoint_manager(tmp_path)
+    manager.save(3, args=ocp.args.StandardSave({"params": jnp.ones(3), "opt": {"mu": jnp.ones(3), "nu": jnp.ones(3)}}))
+    manager.wait_until_finished()
+    with pytest.raises(ValueError, match=r"checkpoint 3 in .* does not fit .*load_run.*new out_dir"):
+        restore_runner(manager, {"params": jnp.ones(3), "opt": jnp.ones(6)})
+    restored = restore_runner(manager, {"params": jnp.ones(3), "opt": {"mu": jnp.ones(3), "nu": jnp.ones(3)}})
+    np.testing.assert_array_equal(restored["opt"]["nu"], np.ones(3))
+
+
 # ---------------------------------------------------------------------------------------------------- tools
 def test_evaluate_plot_and_transfer_checks(tiny_trainer, tmp_path):
     from copl_jax.evaluate import check_transfer, evaluate, summary_markdown

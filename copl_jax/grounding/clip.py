@@ -108,7 +108,11 @@ def text_embedding(params: GroundingParams, prompt_tokens: jax.Array) -> jax.Arr
     """The template ensemble: prompt_tokens int32[..., 85, L] (``prompts.template_tokens``) -> unit float[..., D].
 
     Each sentence embedding is normalised, the 85 are averaged, and the mean is normalised again."""
-    sentences = encode_text(params, prompt_tokens)
+    return template_ensemble(encode_text(params, prompt_tokens))
+
+
+def template_ensemble(sentences: jax.Array) -> jax.Array:
+    """float[..., 85, D] sentence embeddings of one word's templates -> that word's unit float[..., D]."""
     sentences = sentences / jnp.linalg.norm(sentences, axis=-1, keepdims=True)
     mean = sentences.mean(axis=-2)
     return mean / jnp.linalg.norm(mean, axis=-1, keepdims=True)
@@ -134,13 +138,24 @@ class TargetEmbeddings:
     logit_scale: jax.Array  # float32[], clamped
 
 
+def target_words(targets: Sequence[str], negative_words: Sequence[str] = NEGATIVE_WORDS) -> tuple[str, ...]:
+    """The words ``target_embeddings`` embeds, in the order of its ``word_emb`` rows: targets, then negatives."""
+    return tuple(dict.fromkeys(tuple(targets) + tuple(negative_words)))
+
+
 def target_embeddings(params: GroundingParams, targets: Sequence[str],
-                      negative_words: Sequence[str] = NEGATIVE_WORDS) -> TargetEmbeddings:
+                      negative_words: Sequence[str] = NEGATIVE_WORDS, word_emb=None) -> TargetEmbeddings:
     """Embed ``targets`` and ``negative_words`` in one call; each target's own word is masked out of its
-    negatives, so every task keeps the same K and a batch of environments can index the table by task id."""
+    negatives, so every task keeps the same K and a batch of environments can index the table by task id.
+
+    ``word_emb``: float[len(target_words(targets, negative_words)), D], the words' ``template_ensemble``
+    embeddings when the caller computed them in a program of its own (the trainer embeds all its text in one)."""
     targets, negatives = tuple(targets), tuple(dict.fromkeys(negative_words))
-    words = tuple(dict.fromkeys(targets + negatives))
-    emb = np.asarray(embed_words(params, words))  # the glue is NumPy: eager jnp ops compile one program each
+    words = target_words(targets, negatives)
+    # the glue is NumPy: eager jnp ops compile one program each
+    emb = np.asarray(embed_words(params, words) if word_emb is None else word_emb)
+    if emb.shape[0] != len(words):
+        raise ValueError(f"word_emb has {emb.shape[0]} rows for the {len(words)} words {words}")
     index = {w: i for i, w in enumerate(words)}
     return TargetEmbeddings(
         targets=targets,

@@ -28,6 +28,7 @@ from copl_jax.agent.ppo import Transition
 from copl_jax.grounding import clip
 from copl_jax.grounding.confidence import DENOISE_TAU, denoise, oracle_confidence_map
 from copl_jax.grounding.data import CLIP_FRAMES, instruction_captions, long_instruction
+from copl_jax.grounding.prompts import template_tokens
 from copl_jax.grounding.targets import extract_target, target_class_ids
 from copl_jax.grounding.tokenizer import tokenize
 from copl_jax.world.env import VoxelWorld
@@ -85,31 +86,43 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
                   oracle: bool) -> Grounder:
     """Every text-side constant for ``instructions``, computed once (outside the jitted program)."""
     targets = [extract_target(i.text) for i in instructions]
-    words = clip.target_embeddings(params, targets)
     ids = [target_class_ids(t) for t in targets]
     width = max(len(c) for c in ids)
     oracle_ids = np.full((len(ids), width), -1, np.int32)
     for row, c in enumerate(ids):
         oracle_ids[row, :len(c)] = c
-    # Every model call here is jitted and the glue is NumPy: eager jnp ops compile one small program each, which
-    # cost ~10 s of a cold start (the eager ViT on the black frame alone ~4.5 s).
+    # All the model calls are one jitted program and the glue is NumPy: eager jnp ops compile one small program
+    # each, which cost ~10 s of a cold start (the eager ViT on the black frame alone ~4.5 s). One program for the
+    # word ensembles, the sentences and the black frame: 2.5 s here against 3.5 s for three (2-core machine).
     unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
-    encode = jax.jit(clip.encode_text)
+    word_tokens = template_tokens(clip.target_words(targets), params.text.config.context_length)
     prompt_lists = [clip_prompts(i) for i in instructions]
-    tokens = np.concatenate([tokenize([i.text for i in instructions]),
-                             tokenize([p for prompts in prompt_lists for p in prompts], truncate=True)])
-    text_emb = unit(np.asarray(encode(params, jax.device_put(tokens))))  # one call: one compile
+    sentence_tokens = np.concatenate([tokenize([i.text for i in instructions]),
+                                      tokenize([p for prompts in prompt_lists for p in prompts], truncate=True)])
+    black = np.zeros((1, *params.image.config.image_hw, 3), np.uint8)
+    word_emb, text_emb, zero_emb = map(np.asarray, _text_side(params, *jax.device_put(
+        (word_tokens, sentence_tokens, black))))
+    words = clip.target_embeddings(params, targets, word_emb=word_emb)
+    text_emb = unit(text_emb)
     instruction_emb = text_emb[:len(instructions)]
     prompts = text_emb[len(instructions):].reshape(len(instructions), -1, text_emb.shape[-1])
     h, w = grid
-    black = np.zeros((1, *params.image.config.image_hw, 3), np.uint8)
-    zero_emb = np.asarray(jax.jit(lambda p, x: clip.encode_frames(p, x)[0])(params, black))
     # (jax.device_put, not jnp.asarray: the latter compiles a small program per array)
     return Grounder(params=params, words=words, oracle_ids=jax.device_put(oracle_ids),
                     task_text=jax.device_put(np.stack([np.asarray(words.target), instruction_emb])),  # [2, N, D]
                     prompts=jax.device_put(prompts), zero_frame_emb=jax.device_put(unit(zero_emb[0])),
                     kernel=rewards.gaussian_kernel(h, w, (h / kernel_sigma, w / kernel_sigma)),
                     oracle=oracle, patch=params.image.config.patch)
+
+
+@jax.jit
+def _text_side(params: clip.GroundingParams, word_tokens, sentence_tokens, black):
+    """(word ensembles [N, D], sentence embeddings [S, D] (not normalised), black-frame image embedding [1, D]):
+    every sentence through the text tower in one batch, so the program holds the tower once."""
+    n, templates, length = word_tokens.shape
+    emb = clip.encode_text(params, jnp.concatenate([word_tokens.reshape(n * templates, length), sentence_tokens]))
+    words = clip.template_ensemble(emb[:n * templates].reshape(n, templates, -1))
+    return words, emb[n * templates:], clip.encode_frames(params, black)[0]
 
 
 GROUNDING_CHUNK = 16  # most frames per ViT call inside the step (8-16 within 10% of each other; 22 MB temp at 16)

@@ -118,7 +118,13 @@ def restore_runner(manager: ocp.CheckpointManager, template: RunnerState, step: 
     if step is None:
         return None
     abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template)
-    return manager.restore(step, args=ocp.args.StandardRestore(abstract))
+    try:
+        return manager.restore(step, args=ocp.args.StandardRestore(abstract))
+    except (ValueError, KeyError, TypeError) as err:
+        # e.g. a checkpoint from before 2026-12-17, whose Adam state was kept per leaf (now one flat vector)
+        raise ValueError(f"checkpoint {step} in {manager.directory} does not fit this trainer's state (another "
+                         f"agent, optimiser or copl_jax version?): {err}. Its agent parameters still load with "
+                         f"copl_jax.train.run.load_run; to train, start a new out_dir.") from err
 
 
 def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None = None) -> Path:
