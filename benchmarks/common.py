@@ -24,9 +24,16 @@ RESULTS = Path(os.environ.get("COPL_BENCH_RESULTS", Path(__file__).resolve().par
 
 
 def machine() -> str:
-    """One line naming the machine the figures came from."""
+    """One line naming the machine the figures came from, with the CPU model (the project's 2-core VM was an Intel
+    CPU with AVX-512 until 2026-12-16 and an AMD EPYC with AVX2 from 2026-12-17: figures of the two do not compare)."""
     dev = jax.devices()[0]
-    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__} on {dev.platform}"
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:  # not Linux: platform's name will do
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, jax {jax.__version__} on {dev.platform}"
 
 
 def _checksum(obs) -> jax.Array:
