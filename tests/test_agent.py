@@ -115,6 +115,9 @@ def test_multicategorical_log_prob_and_entropy():
     chex.assert_shape(samples, (2000, 2))
     assert set(np.unique(samples[:, 0])) <= {0, 1, 2} and set(np.unique(samples[:, 1])) <= {0, 1}
     assert abs(float((samples[:, 0] == 0).mean()) - 0.5) < 0.05
+    # both heads come from one Gumbel draw: each keeps its own law and they stay independent
+    assert abs(float((samples[:, 1] == 0).mean()) - 0.5) < 0.05
+    assert abs(float(((samples[:, 0] == 0) & (samples[:, 1] == 0)).mean()) - 0.25) < 0.04
 
 
 def test_unknown_task_representation_is_refused():

@@ -353,3 +353,33 @@ def test_every_task_has_its_instruction_text():
                      "collect dirt", "hunt a llama"):
         assert expected in texts
     assert len(TASKS["hunting"]) == len(TASKS["harvest_unseen"]) == 4
+
+
+def test_one_draw_is_carved_into_independent_ranges():
+    from copl_jax.world.draws import integers, scaled, uniforms
+
+    a, b = uniforms(jax.random.PRNGKey(3), (4,), (2, 3))
+    chex.assert_shape(a, (4,))
+    chex.assert_shape(b, (2, 3))
+    both = np.concatenate([np.asarray(a), np.asarray(b).ravel()])
+    assert ((both >= 0) & (both < 1)).all() and len(np.unique(both)) == both.size
+    edge = jnp.array([0.0, 0.5, np.nextafter(np.float32(1), np.float32(0))], jnp.float32)
+    np.testing.assert_array_equal(integers(edge, 2, 5), [2, 3, 4])
+    for n in (7, 1000, (1 << 25) - 1, (1 << 26) + 3):  # float32 u * n may round up to n: never returned
+        got = np.asarray(integers(edge, 0, jnp.int32(n)))
+        assert got[0] == 0 and n - 1 - n // 1000 <= got[-1] <= n - 1
+    np.testing.assert_allclose(scaled(edge[:2], -25.0, 25.0), [-25.0, 0.0])
+    counts = np.bincount(np.asarray(integers(uniforms(jax.random.PRNGKey(4), (70_000,))[0], 0, 7)), minlength=7)
+    assert counts.shape == (7,) and np.abs(counts / 10_000 - 1).max() < 0.05
+
+
+def test_resets_cover_every_task_yaw_and_world():
+    env, params = make("hunting", pool_size=4, world_size=40)
+    states = jax.vmap(env.reset_state, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), 1200), params)
+    tasks = np.bincount(np.asarray(states.task_id), minlength=params.num_tasks)
+    assert tasks.shape == (params.num_tasks,) and np.abs(tasks / (1200 / params.num_tasks) - 1).max() < 0.2
+    assert len(np.unique(np.round(np.asarray(states.agent.yaw), 3))) == 12
+    heading = np.asarray(states.mobs.heading)
+    assert ((heading >= 0) & (heading < 360)).all() and heading.std() > 90  # uniform on [0, 360): sd 104
+    world = np.asarray(states.blocks).reshape(1200, -1)
+    assert len({w.tobytes() for w in world}) == params.terrain.shape[0] * params.terrain.shape[1]  # every pool world

@@ -87,9 +87,12 @@ class MultiCategorical:
     act_logits: chex.Array  # float[..., 3]
 
     def sample(self, key: chex.PRNGKey) -> chex.Array:
-        k1, k2 = jax.random.split(key)
-        return jnp.stack([jax.random.categorical(k1, self.move_logits),
-                          jax.random.categorical(k2, self.act_logits)], axis=-1).astype(jnp.int32)
+        # Gumbel-max for both heads from one draw (what jax.random.categorical does per head): each random call
+        # is a threefry hash of its own in the compiled program.
+        m = self.move_logits.shape[-1]
+        gumbel = jax.random.gumbel(key, (*self.move_logits.shape[:-1], m + self.act_logits.shape[-1]))
+        return jnp.stack([(self.move_logits + gumbel[..., :m]).argmax(-1),
+                          (self.act_logits + gumbel[..., m:]).argmax(-1)], axis=-1).astype(jnp.int32)
 
     def mode(self) -> chex.Array:
         return jnp.stack([self.move_logits.argmax(-1), self.act_logits.argmax(-1)], axis=-1).astype(jnp.int32)

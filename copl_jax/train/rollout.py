@@ -309,17 +309,17 @@ class Stepper:
     # -- step
     def step(self, agent_params, carry: EnvCarry, key: chex.PRNGKey, novelty: NoveltyState | None):
         """(carry, key) -> (carry, Transition, StepStats, reward frame view, novelty moments)."""
-        k_act, k_env, k_reset = jax.random.split(key, 3)
         b = carry.start.shape[0]
+        keys = jax.random.split(key, 2 * b + 1)  # one split for the policy, each env's tick and its reset
+        k_act, k_env, k_reset = keys[0], keys[1:b + 1], keys[b + 1:]
         hidden, dist, value = self.net.apply(agent_params, carry.hidden, carry.inputs, carry.start)
         action = dist.mode() if self.greedy else dist.sample(k_act)
         log_prob = dist.log_prob(action)
 
         obs_step, state_step, env_reward, terminated, truncated, info = jax.vmap(
-            self.env.step_env, in_axes=(0, 0, 0, None))(jax.random.split(k_env, b), carry.env_state, action,
-                                                        self.lean)
+            self.env.step_env, in_axes=(0, 0, 0, None))(k_env, carry.env_state, action, self.lean)
         done = terminated | truncated
-        state_reset = jax.vmap(self.env.reset_state, in_axes=(0, None))(jax.random.split(k_reset, b), self.lean)
+        state_reset = jax.vmap(self.env.reset_state, in_axes=(0, None))(k_reset, self.lean)
         state_next = _tree_select(done, state_reset, state_step)
         obs_next = _tree_select(done, self.observe(state_reset), obs_step)
         # Final frames of the episodes that just ended (at most final_slots of them this step) are rendered and

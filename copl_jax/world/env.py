@@ -14,6 +14,7 @@ import jax.numpy as jnp
 
 from copl_jax.world import physics, terrain
 from copl_jax.world.blocks import BIOME, NUM_ITEMS
+from copl_jax.world.draws import integers, scaled, uniforms
 from copl_jax.world.interact import interact, update_drops
 from copl_jax.world.mob_types import MOB_HEALTH
 from copl_jax.world.mobs import update_mobs
@@ -49,27 +50,26 @@ class VoxelWorld:
         return self.observe(state, params), state
 
     def reset_state(self, key: chex.PRNGKey, params: EnvParams) -> WorldState:
-        k_task, k_world, k_spawn, k_yaw, k_mobs, k_heading = jax.random.split(key, 6)
         tasks = params.tasks
-        task = jax.random.randint(k_task, (), 0, params.num_tasks)
+        n = tasks.spawn_kinds.shape[1]
+        u_pick, u_heading, u_radius, u_angle = uniforms(key, (4,), (n,), (n, MOB_SPAWN_TRIES), (n, MOB_SPAWN_TRIES))
+        task = integers(u_pick[0], 0, params.num_tasks)
         slot = tasks.biome_slot[task]
-        pool = params.terrain.shape[1]
-        world = jax.random.randint(k_world, (), 0, pool)
+        world = integers(u_pick[1], 0, params.terrain.shape[1])
         blocks = params.terrain[slot, world]
         ground = params.ground_height[slot, world]
         columns = params.spawn_columns[slot, world]
-        column = columns[jax.random.randint(k_spawn, (), 0, columns.shape[0])]
+        column = columns[integers(u_pick[2], 0, columns.shape[0])]
         agent_pos = jnp.array([column[0] + 0.5, ground[column[0], column[1]], column[1] + 0.5], jnp.float32)
-        yaw = physics.CAMERA_STEP * jax.random.randint(k_yaw, (), 0, 12).astype(jnp.float32)
+        yaw = physics.CAMERA_STEP * integers(u_pick[3], 0, 12).astype(jnp.float32)
 
         kinds = tasks.spawn_kinds[task]
-        n = kinds.shape[0]
-        mob_pos = self._place_mobs(k_mobs, agent_pos, tasks.spawn_range[task], ground,
-                                   params.spawnable[slot, world], n)
+        mob_pos = self._place_mobs(u_radius, u_angle, agent_pos, tasks.spawn_range[task], ground,
+                                   params.spawnable[slot, world])
         mobs = MobState(
             kind=jnp.maximum(kinds, 0),
             pos=mob_pos,
-            heading=jax.random.uniform(k_heading, (n,), minval=0.0, maxval=360.0),
+            heading=scaled(u_heading, 0.0, 360.0),
             health=MOB_HEALTH[jnp.maximum(kinds, 0)],
             hurt_timer=jnp.zeros(n, jnp.int32),
             panic_timer=jnp.zeros(n, jnp.int32),
@@ -103,12 +103,12 @@ class VoxelWorld:
         )
 
     @staticmethod
-    def _place_mobs(key, agent_pos, spawn_range, ground, spawnable, n):
-        """Animals at random spots within ``spawn_range`` of the agent, on free land (a few tries each)."""
-        k_r, k_a = jax.random.split(key)
-        u = jax.random.uniform(k_r, (n, MOB_SPAWN_TRIES))
-        radius = jnp.sqrt(MOB_SPAWN_MIN_RANGE ** 2 + u * (spawn_range ** 2 - MOB_SPAWN_MIN_RANGE ** 2))
-        angle = jax.random.uniform(k_a, (n, MOB_SPAWN_TRIES), minval=0.0, maxval=2 * jnp.pi)
+    def _place_mobs(u_radius, u_angle, agent_pos, spawn_range, ground, spawnable):
+        """Animals at random spots within ``spawn_range`` of the agent, on free land (``MOB_SPAWN_TRIES`` tries
+        each, from the uniforms ``u_radius`` and ``u_angle`` of shape [N, tries])."""
+        n = u_radius.shape[0]
+        radius = jnp.sqrt(MOB_SPAWN_MIN_RANGE ** 2 + u_radius * (spawn_range ** 2 - MOB_SPAWN_MIN_RANGE ** 2))
+        angle = scaled(u_angle, 0.0, 2 * jnp.pi)
         size_x, size_z = ground.shape
         x = jnp.clip(agent_pos[0] + radius * jnp.cos(angle), 1.0, size_x - 1.0)
         z = jnp.clip(agent_pos[2] + radius * jnp.sin(angle), 1.0, size_z - 1.0)

@@ -6,10 +6,10 @@ All mobs update together as arrays; per-kind differences come from the tables in
 from __future__ import annotations
 
 import chex
-import jax
 import jax.numpy as jnp
 
 from copl_jax.world.blocks import BLOCK, BLOCK_SOLID
+from copl_jax.world.draws import integers, scaled, uniforms
 from copl_jax.world.mob_types import (
     MOB_FLEE_SPEED,
     MOB_HEIGHT,
@@ -33,19 +33,19 @@ def _passable(block: chex.Array) -> chex.Array:
 def update_mobs(key: chex.Array, mobs: MobState, blocks: chex.Array, agent_pos: chex.Array) -> MobState:
     """One tick for every mob slot."""
     n = mobs.kind.shape[0]
-    k_start, k_heading, k_len, k_jitter, k_turn = jax.random.split(key, 5)
+    u_start, u_heading, u_len, u_jitter, u_turn = uniforms(key, (5, n))[0]
     panicking = mobs.panic_timer > 0
 
     # idle animals sometimes start a walk in a random direction
-    start = (mobs.wander_timer == 0) & ~panicking & (jax.random.uniform(k_start, (n,)) < WANDER_START_PROB)
-    new_heading = jax.random.uniform(k_heading, (n,), minval=0.0, maxval=360.0)
-    walk_len = jax.random.randint(k_len, (n,), WANDER_MIN_STEPS, WANDER_MAX_STEPS + 1)
+    start = (mobs.wander_timer == 0) & ~panicking & (u_start < WANDER_START_PROB)
+    new_heading = scaled(u_heading, 0.0, 360.0)
+    walk_len = integers(u_len, WANDER_MIN_STEPS, WANDER_MAX_STEPS + 1)
     heading = jnp.where(start, new_heading, mobs.heading)
     wander_timer = jnp.where(start, walk_len, jnp.maximum(mobs.wander_timer - 1, 0))
 
     # hurt animals run away from the player, swerving
     away = yaw_towards(mobs.pos[:, 0] - agent_pos[0], mobs.pos[:, 2] - agent_pos[2])
-    jitter = jax.random.uniform(k_jitter, (n,), minval=-FLEE_JITTER, maxval=FLEE_JITTER)
+    jitter = scaled(u_jitter, -FLEE_JITTER, FLEE_JITTER)
     heading = jnp.where(panicking, away + jitter, heading)
     speed = jnp.where(panicking, MOB_FLEE_SPEED[mobs.kind], jnp.where(wander_timer > 0, MOB_WANDER_SPEED[mobs.kind],
                                                                       0.0))
@@ -82,7 +82,7 @@ def update_mobs(key: chex.Array, mobs: MobState, blocks: chex.Array, agent_pos: 
     y = mobs.pos[:, 1] + jnp.where(moves & can_climb, 1.0, 0.0)
     # blocked walkers turn around at random
     blocked = (speed > 0) & ~moves
-    heading = jnp.where(blocked, jax.random.uniform(k_turn, (n,), minval=0.0, maxval=360.0), heading)
+    heading = jnp.where(blocked, scaled(u_turn, 0.0, 360.0), heading)
 
     # fall one block per tick onto whatever is below
     below = block_at(blocks, jnp.stack([jnp.floor(xz[:, 0]).astype(jnp.int32), jnp.floor(y + 1e-3).astype(jnp.int32)
