@@ -24,27 +24,31 @@ import time
 from common import machine, write_results
 
 CHILD = r"""
-import json, os, sys, time
+import json, os, resource, sys, time
 t0 = float(sys.argv[1])
-marks = {}
+marks, cpu = {}, {}
+def mark(name):  # wall seconds since spawn, and this process's CPU seconds (all threads) so far
+    marks[name] = time.time() - t0
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    cpu[name] = r.ru_utime + r.ru_stime
 os.environ["COPL_JAX_CACHE"] = sys.argv[2]
 import jax
 from copl_jax.train import Trainer, run_config
 from copl_jax.train.run import enable_compilation_cache
 enable_compilation_cache()  # as the command line does
-marks["imports"] = time.time() - t0
+mark("imports")
 cfg = run_config([f"env={sys.argv[3]}", "progress=false", "out_dir=/tmp/copl_bench_startup", *sys.argv[5:]])
 trainer = Trainer(cfg)
-marks["trainer"] = time.time() - t0
+mark("trainer")
 seconds = trainer.compile(parallel=sys.argv[4] == "parallel")
-marks["compile"] = time.time() - t0
+mark("compile")
 runner = trainer.init_seeds()
 jax.block_until_ready(runner)
-marks["init"] = time.time() - t0
+mark("init")
 runner, metrics = trainer.chunk(runner)
 jax.block_until_ready(metrics)
-marks["first_update"] = time.time() - t0
-print("RESULT " + json.dumps({"marks": marks, "compile_s": seconds}))
+mark("first_update")
+print("RESULT " + json.dumps({"marks": marks, "cpu": cpu, "compile_s": seconds}))
 """
 
 
@@ -87,15 +91,20 @@ def main():
              f"Machine: {machine()}. Command: `python benchmarks/bench_startup.py --env {args.env} --modes "
              f"{args.modes} --repeats {args.repeats}" + (f" --overrides {args.overrides}" if args.overrides else "")
              + "`", "",
-             "Seconds since the process was spawned at the end of each phase (median over repeats); compile per "
-             "program in brackets.", "",
-             "| mode | imports | + Trainer built | + compiled | + init ran | + first update | compile: chunk, init |",
-             "|---|---|---|---|---|---|---|"]
+             "Seconds since the process was spawned at the end of each phase (median over repeats), each program's "
+             "compile end, and the process's CPU seconds (both cores) building the Trainer and compiling.", "",
+             "| mode | imports | + Trainer built | + compiled | + init ran | + first update | compile: chunk, init "
+             "| CPU s: Trainer, compile |",
+             "|---|---|---|---|---|---|---|---|"]
     for mode, rs in rows.items():
         med = {p: statistics.median(r["marks"][p] for r in rs) for p in phases}
         comp = rs[-1]["compile_s"]
+        # CPU seconds of both cores together: less sensitive than wall time to a noisy neighbour on a shared VM
+        cpu_trainer = statistics.median(r["cpu"]["trainer"] - r["cpu"]["imports"] for r in rs)
+        cpu_compile = statistics.median(r["cpu"]["compile"] - r["cpu"]["trainer"] for r in rs)
         lines.append(f"| {mode} | " + " | ".join(f"{med[p]:.1f}" for p in phases)
-                     + f" | {comp.get('chunk', float('nan')):.1f}, {comp.get('init', float('nan')):.1f} |")
+                     + f" | {comp.get('chunk', float('nan')):.1f}, {comp.get('init', float('nan')):.1f} "
+                     + f"| {cpu_trainer:.1f}, {cpu_compile:.1f} |")
     lines += ["", "Goal (issue 6): at most 60 s from the command to the first update.", ""]
     md = "\n".join(lines)
     print(md)
