@@ -121,10 +121,12 @@ class Trainer:
         (measured from the common start); ``parallel=False`` compiles one after the other
         (benchmarks/bench_startup.py compares the two).
 
-        In parallel, the chunk program is traced first and XLA-compiles on a second thread (without the GIL) while
-        this one traces and compiles the init program. Tracing both at once made them share the GIL, and the init's
-        compile then also overlapped the chunk's multi-threaded compile for longer: 50 s to both compiled against
-        42.5 s this way (two cold starts each, 2-core machine)."""
+        In parallel, the init program is traced first (~2 s) and XLA-compiles on a second thread (without the GIL)
+        while this one traces the chunk program (~10 s of Python on one core) and then compiles it. The init's
+        compile fills the core that the chunk's trace leaves idle: six cold starts each way on the 2-core AMD
+        machine, from the Trainer to both compiled, 35.3 s median against 36.8 s with the chunk traced first
+        (docs/performance.md, "Session 12"). Tracing both at once made them share the GIL (session 6: 50 s against
+        42.5 s)."""
         t0 = time.perf_counter()
         want_chunk = self._chunk is self._chunk_jit
         want_init = init and self._init is self._init_jit
@@ -136,17 +138,17 @@ class Trainer:
             return compiled
 
         with ThreadPoolExecutor(1) as pool:
-            chunk = None
-            if want_chunk:
-                lowered = self._chunk_jit.lower(self.abstract_runner())
-                if parallel:
-                    chunk = pool.submit(timed, "chunk", lowered)
-                else:
-                    self._chunk = timed("chunk", lowered)
+            init_compiled = None
             if want_init:
-                self._init = timed("init", self._init_jit.lower(self.seed_keys()))
-            if chunk is not None:
-                self._chunk = chunk.result()
+                lowered = self._init_jit.lower(self.seed_keys())
+                if parallel:
+                    init_compiled = pool.submit(timed, "init", lowered)
+                else:
+                    self._init = timed("init", lowered)
+            if want_chunk:
+                self._chunk = timed("chunk", self._chunk_jit.lower(self.abstract_runner()))
+            if init_compiled is not None:
+                self._init = init_compiled.result()
         return seconds
 
     # ---------------------------------------------------------------------------------------------- phases
