@@ -1,13 +1,14 @@
 """All of a tick's random numbers from one generator call.
 
 Every ``jax.random`` call (each ``split`` too) inlines a whole threefry hash into the XLA program, and XLA:CPU
-compiles each of those into kernels of its own: the world step and reset drew from 15 calls, which was a fifth of
-the rollout step's kernels (docs/performance.md, session 12). Drawing one flat block of uniforms and carving it
-gives the same distributions from a single hash.
+compiles each of those into kernels of its own: the world step and reset drew from 15 calls; with the rollout
+step's splits and the policy's sampling, a fifth of the rollout step's kernels (docs/performance.md, session 12).
+Drawing one flat block of uniforms and carving it gives the same distributions from a single hash.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import chex
@@ -18,12 +19,8 @@ import jax.numpy as jnp
 def uniforms(key: chex.PRNGKey, *shapes: tuple[int, ...]) -> list[chex.Array]:
     """Independent U[0, 1) float32 arrays of the given shapes, from one ``jax.random.uniform`` call."""
     sizes = [math.prod(s) for s in shapes]
-    flat = jax.random.uniform(key, (sum(sizes),))
-    out, start = [], 0
-    for shape, size in zip(shapes, sizes):
-        out.append(flat[start:start + size].reshape(shape))
-        start += size
-    return out
+    pieces = jnp.split(jax.random.uniform(key, (sum(sizes),)), list(itertools.accumulate(sizes))[:-1])
+    return [piece.reshape(shape) for piece, shape in zip(pieces, shapes)]
 
 
 def scaled(u: chex.Array, low, high) -> chex.Array:

@@ -6,10 +6,11 @@ All mobs update together as arrays; per-kind differences come from the tables in
 from __future__ import annotations
 
 import chex
+import jax
 import jax.numpy as jnp
 
 from copl_jax.world.blocks import BLOCK, BLOCK_SOLID
-from copl_jax.world.draws import integers, scaled, uniforms
+from copl_jax.world.draws import integers, scaled
 from copl_jax.world.mob_types import (
     MOB_FLEE_SPEED,
     MOB_HEIGHT,
@@ -33,7 +34,7 @@ def _passable(block: chex.Array) -> chex.Array:
 def update_mobs(key: chex.Array, mobs: MobState, blocks: chex.Array, agent_pos: chex.Array) -> MobState:
     """One tick for every mob slot."""
     n = mobs.kind.shape[0]
-    u_start, u_heading, u_len, u_jitter, u_turn = uniforms(key, (5, n))[0]
+    u_start, u_heading, u_len, u_jitter, u_turn = jax.random.uniform(key, (5, n))  # one hash for the tick
     panicking = mobs.panic_timer > 0
 
     # idle animals sometimes start a walk in a random direction
