@@ -54,14 +54,15 @@ def _dot_int8_quantise(x, w, w_scale):
     return jax.lax.dot(xq, w, preferred_element_type=jnp.int32).astype(jnp.float32) * (scale * w_scale)
 
 
-def variants(m: int, k: int, n: int, seed: int = 0) -> dict:
-    """label -> (jitted fn, args_fn, operations per call) for one [m, k] x [k, n] shape."""
+def variants(m: int, k: int, n: int, seed: int = 0) -> tuple[dict, dict]:
+    """(label -> (jitted fn, args_fn, operations per call), label -> factor that turns its product into the fp32
+    product's units) for one [m, k] x [k, n] shape."""
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((m, k), dtype=np.float32)
     w = rng.standard_normal((k, n), dtype=np.float32) / np.sqrt(k)
-    w_scale = float(np.abs(w).max() / 127.0)
+    x_scale, w_scale = float(np.abs(x).max() / 127.0), float(np.abs(w).max() / 127.0)  # per-tensor int8 scales
+    xq = np.clip(np.round(x / x_scale), -127, 127).astype(np.int8)
     wq = np.clip(np.round(w / w_scale), -127, 127).astype(np.int8)
-    xq = np.clip(np.round(x / (np.abs(x).max() / 127.0)), -127, 127).astype(np.int8)
     ops = 2 * m * k * n
     args = {
         "fp32": (_dot_f32, (x, w)),
@@ -69,23 +70,20 @@ def variants(m: int, k: int, n: int, seed: int = 0) -> dict:
         "int8": (_dot_int8, (xq, wq)),
         "int8 + quantise": (_dot_int8_quantise, (x, wq, np.float32(w_scale))),
     }
-    out = {}
+    fns = {}
     for label, (fn, a) in args.items():
         dev = jax.device_put(a)
-        out[label] = (jax.jit(fn), lambda i, dev=dev: dev, ops)
-    return out
+        fns[label] = (jax.jit(fn), lambda i, dev=dev: dev, ops)
+    return fns, {"int8": x_scale * w_scale}  # the others come out in fp32 units already
 
 
-def relative_errors(fns: dict) -> dict:
-    """label -> ||product - fp32 product|| / ||fp32 product|| (the int8 product rescaled by its two scales), so the
-    table says what each narrow type costs in accuracy beside what it buys in speed."""
+def relative_errors(fns: dict, rescale: dict) -> dict:
+    """label -> ||product - fp32 product|| / ||fp32 product||, so the table says what each narrow type costs in
+    accuracy beside what it buys in speed."""
     ref = np.asarray(fns["fp32"][0](*fns["fp32"][1](0)), np.float64)
     out = {}
     for label, (fn, args_fn, _) in fns.items():
-        got = np.asarray(fn(*args_fn(0)), np.float64)
-        if label == "int8":  # both operands quantised: undo both per-tensor scales
-            x, w = fns["fp32"][1](0)
-            got = got * (float(np.abs(x).max()) / 127.0) * (float(np.abs(w).max()) / 127.0)
+        got = np.asarray(fn(*args_fn(0)), np.float64) * rescale.get(label, 1.0)
         out[label] = float(np.linalg.norm(got - ref) / np.linalg.norm(ref))
     return out
 
@@ -105,8 +103,8 @@ def main(argv=None) -> dict:
         shapes.append(PEAK_SHAPE)
     rows = []
     for name, m, k, n in shapes:
-        fns = variants(m, k, n)
-        errors = relative_errors(fns)
+        fns, rescale = variants(m, k, n)
+        errors = relative_errors(fns, rescale)
         res = interleaved_compiled(fns, repeats=args.repeats, min_call_s=args.min_call_s)
         rates = {label: r["rate"] / 1e9 for label, r in res.items()}
         best = max((label for label in rates if label != "fp32"), key=rates.get)
