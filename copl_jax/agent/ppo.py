@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from copl_jax import cli
 from copl_jax.agent.network import ActorCritic, AgentInput, unroll
 
 
@@ -36,19 +37,34 @@ class PpoConfig:
     normalize_advantages: bool = True
 
     def __post_init__(self):
-        checks = {
-            "num_envs": self.num_envs >= 1, "num_steps": self.num_steps >= 1, "epochs": self.epochs >= 1,
-            "minibatches": self.minibatches >= 1, "chunk_length": self.chunk_length >= 1,
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"PPO setting(s) {', '.join(f'{k}={getattr(self, k)}' for k in bad)}; accepted: >= 1")
+        # types and ranges first, so a value such as "abc" is named before any arithmetic trips on it
+        cli.check_fields(self, PPO_KEYS, prefix="ppo.")
         if self.num_steps % self.chunk_length:
-            raise ValueError(f"num_steps={self.num_steps} is not a multiple of chunk_length={self.chunk_length}")
+            raise cli.UsageError(f"ppo.num_steps={self.num_steps} is not a multiple of chunk_length="
+                                 f"{self.chunk_length}; accepted: a multiple of {self.chunk_length}")
         chunks = self.num_envs * self.num_steps // self.chunk_length
         if chunks % self.minibatches:
-            raise ValueError(f"{chunks} chunks (num_envs * num_steps / chunk_length) do not split into "
-                             f"minibatches={self.minibatches}; accepted: a divisor of {chunks}")
+            raise cli.UsageError(f"{chunks} chunks (num_envs * num_steps / chunk_length) do not split into "
+                                 f"ppo.minibatches={self.minibatches}; accepted: a divisor of {chunks}")
+
+
+# What each PPO setting accepts (``ppo.KEY=...`` on the command line), checked by ``PpoConfig``.
+PPO_KEYS = (
+    cli.Key("num_envs", cli.Int(ge=1), help="environments stepped side by side"),
+    cli.Key("num_steps", cli.Int(ge=1), help="rollout length per update, a multiple of chunk_length"),
+    cli.Key("epochs", cli.Int(ge=1), help="passes over the rollout per update"),
+    cli.Key("minibatches", cli.Int(ge=1), help="minibatches per epoch; divides num_envs * num_steps / chunk_length"),
+    cli.Key("chunk_length", cli.Int(ge=1), help="truncated-BPTT chunk length"),
+    cli.Key("gamma", cli.Float(ge=0, le=1), help="discount"),
+    cli.Key("gae_lambda", cli.Float(ge=0, le=1), help="GAE lambda"),
+    cli.Key("clip", cli.Float(gt=0), help="PPO ratio clip"),
+    cli.Key("value_clip", cli.Float(gt=0), help="value clip"),
+    cli.Key("entropy_coef", cli.Float(ge=0), help="entropy bonus weight"),
+    cli.Key("value_coef", cli.Float(ge=0), help="value loss weight"),
+    cli.Key("lr", cli.Float(gt=0), help="Adam learning rate"),
+    cli.Key("max_grad_norm", cli.Float(gt=0), help="global gradient-norm clip"),
+    cli.Key("normalize_advantages", cli.Bool(), help="normalise advantages per minibatch"),
+)
 
 
 @struct.dataclass
