@@ -5,7 +5,7 @@
     COMMAND = cli.Command(
         "python -m copl_jax.plot",
         "Learning curves of one or more runs: mean and standard error over seeds, to PNG.",
-        cli.Key("run", cli.List(cli.Path(exists="dir")), help="run directories made by python -m copl_jax.train"),
+        cli.Key("run", cli.List(cli.Path(exists="dir"), nonempty=True), help="run directories to plot"),
         cli.Key("smooth", cli.Int(ge=1), 5, "trailing moving average over this many updates"),
         cli.Key("out", cli.Optional(cli.Path(suffixes=(".png",))), None, "the picture; default RUN/curves.png"),
         examples=("python -m copl_jax.plot run=runs/a,runs/b smooth=10",),
@@ -19,7 +19,8 @@
 A key without a default is required. ``Command.parse`` refuses, in one line on stderr and with exit status 2:
 an item that is not ``key=value``, an unknown key (listing the accepted ones), a key given twice, a missing
 required key, and a value its type does not accept (naming the key, the value and what is accepted).
-``Command.parse_or_raise`` does the same but raises ``UsageError`` (a ``ValueError``), for tests and callers.
+``Command.parse_or_raise`` does the same but raises ``UsageError`` (a ``ValueError``), for tests and callers;
+``Command.refuse(message)`` exits the same way for a check across keys ("names= has 2 names for 3 runs").
 
 Types (each ``parse``s command-line text, ``check``s an already-typed value, e.g. from Hydra or a dataclass
 field, and ``describe``s what it accepts):
@@ -27,14 +28,17 @@ field, and ``describe``s what it accepts):
 - ``Int(ge=, gt=, le=, lt=)``, ``Float(ge=, gt=, le=, lt=)``: bounds optional; a float key takes ints too.
 - ``Bool()``: true/false, yes/no, 1/0, on/off (any case).
 - ``Str(nonempty=False)``, ``Choice(*names)``.
-- ``Path(exists=None | "file" | "dir" | "any", suffixes=(), what="")``: a path, as text; ``exists`` demands
-  it be there (and of that kind) when parsed; ``what`` says what it should hold in the error.
+- ``Path(exists=None | "file" | "dir" | "any", suffixes=(), what="", empty_ok=False)``: a path, as text;
+  ``exists`` demands it be there (and of that kind) when parsed; ``what`` says what it should hold in the error;
+  ``empty_ok`` lets an empty value through as ``""`` (a config's "none").
 - ``Optional(type)``: ``null``, ``none`` or an empty value give ``None``.
-- ``List(type, sep=",")``: ``a,b,c`` -> a tuple of the item type's values; empty -> ``()``.
+- ``List(type, sep=",", nonempty=False)``: ``a,b,c`` -> a tuple of the item type's values; empty -> ``()``
+  (refused with ``nonempty=True``).
 
-``check_fields(obj, keys, prefix="")`` checks a dataclass's fields against ``Key``s (``ValueError`` naming the
-first bad one), so a config class refuses bad values from Python as the command line does. ``from_dataclass``
-builds the keys of a config dataclass, types from its defaults and help from its fields' trailing comments.
+``check_fields(obj, keys, prefix="")`` checks a dataclass's fields against ``Key``s (``UsageError`` naming the
+first bad one), so a config class refuses bad values from Python as the command line does. ``from_dataclass(cls,
+types={...})`` builds the keys of a config dataclass (types from its defaults unless given, help from its fields'
+trailing comments); ``Command(prog, purpose, *from_dataclass(Cfg)).parse_into(Cfg, argv)`` gives a ``Cfg``.
 
 Errors: ``user_errors()`` turns any exception raised inside it into ``error: <message>`` and exit status 1; with
 ``COPL_JAX_DEBUG=1`` (or ``HYDRA_FULL_ERROR=1``) in the environment it re-raises, so the full traceback shows.
@@ -73,7 +77,7 @@ def show(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return value if value and value.strip() == value and "," not in value else repr(value)
+        return value if value and value.strip() == value else repr(value)
     if isinstance(value, (list, tuple)):
         return ",".join(show(v) for v in value)
     return str(value)
@@ -232,7 +236,7 @@ class Choice(Type):
         return value
 
     def describe(self) -> str:
-        return "one of " + ", ".join(self.choices)
+        return "one of " + ", ".join(map(show, self.choices))
 
 
 class Path(Type):
@@ -240,10 +244,11 @@ class Path(Type):
 
     metavar = "PATH"
 
-    def __init__(self, *, exists: str | None = None, suffixes: Sequence[str] = (), what: str = ""):
+    def __init__(self, *, exists: str | None = None, suffixes: Sequence[str] = (), what: str = "",
+                 empty_ok: bool = False):
         if exists not in (None, "any", "file", "dir"):
             raise ValueError(f"exists={exists!r}; accepted: None, 'any', 'file', 'dir'")
-        self.exists, self.suffixes, self.what = exists, tuple(suffixes), what
+        self.exists, self.suffixes, self.what, self.empty_ok = exists, tuple(suffixes), what, empty_ok
 
     def parse(self, text: str) -> str:
         return self.check(text)
@@ -252,6 +257,8 @@ class Path(Type):
         if not isinstance(value, (str, os.PathLike)):
             raise _Refused("")
         if not str(value):
+            if self.empty_ok:
+                return value
             raise _Refused("empty")
         p = _Path(value)
         if self.suffixes and not str(value).endswith(self.suffixes):
@@ -269,7 +276,8 @@ class Path(Type):
             self.exists, "a path")
         if self.suffixes:
             kind += " ending in " + " or ".join(self.suffixes)
-        return kind + (f" ({self.what})" if self.what else "")
+        kind += f" ({self.what})" if self.what else ""
+        return kind + (", or empty for none" if self.empty_ok else "")
 
 
 class Optional(Type):
@@ -288,12 +296,14 @@ class Optional(Type):
 
 
 class List(Type):
-    def __init__(self, item: Type, sep: str = ","):
-        self.item, self.sep = item, sep
+    def __init__(self, item: Type, sep: str = ",", *, nonempty: bool = False):
+        self.item, self.sep, self.nonempty = item, sep, nonempty
         self.metavar = f"{item.metavar}{sep}..."
 
     def parse(self, text: str) -> tuple:
         if not text.strip():
+            if self.nonempty:
+                raise _Refused("empty")
             return ()
         values = []
         for part in text.split(self.sep):
@@ -306,6 +316,8 @@ class List(Type):
     def check(self, value: Any) -> Any:
         if not isinstance(value, (list, tuple)):
             raise _Refused("")
+        if self.nonempty and not value:
+            raise _Refused("empty")
         for v in value:
             try:
                 self.item.check(v)
@@ -314,7 +326,9 @@ class List(Type):
         return value
 
     def describe(self) -> str:
-        return f"a '{self.sep}'-separated list, each {self.item.describe()}"
+        sep = {",": "comma", ":": "colon", ";": "semicolon", " ": "space"}.get(self.sep, repr(self.sep))
+        many = "one or more" if self.nonempty else "zero or more"
+        return f"{many} {sep}-separated values, each {self.item.describe()}"
 
 
 # ----------------------------------------------------------------------------------------------------------- keys
@@ -364,9 +378,10 @@ def key_table(keys: Iterable[Key], defaults: dict[str, Any] | None = None) -> st
     for k in keys:
         default = (defaults or {}).get(k.name, k.default)
         said = "required" if default is _NO_DEFAULT else f"default {show(default)}"
-        lines.append(f"  {k.name}={k.type.metavar}    {k.type.describe()}; {said}")
+        lines.append(textwrap.fill(f"{k.name}={k.type.metavar}    {k.type.describe()}; {said}", 110,
+                                   initial_indent="  ", subsequent_indent="        ", break_on_hyphens=False))
         if k.help:
-            lines.append(f"      {k.help}")
+            lines.append(textwrap.fill(k.help, 110, initial_indent="      ", subsequent_indent="      "))
     return "\n".join(lines)
 
 
@@ -381,10 +396,10 @@ class Command:
         self.examples, self.notes = tuple(examples), notes
 
     def help(self) -> str:
-        text = [f"usage: {self.prog} [key=value ...]", "", textwrap.fill(self.purpose, 100), "", "keys:",
+        text = [f"usage: {self.prog} [key=value ...]", "", textwrap.fill(self.purpose, 110), "", "keys:",
                 key_table(self.keys.values())]
         if self.notes:
-            text += ["", textwrap.fill(self.notes, 100)]
+            text += ["", textwrap.fill(self.notes, 110)]
         if self.examples:
             text += ["", "examples:", *(f"  {e}" for e in self.examples)]
         return "\n".join(text)
@@ -420,8 +435,21 @@ class Command:
         try:
             return self.parse_or_raise(argv)
         except UsageError as e:
-            print(f"error: {e}", file=sys.stderr)
-            raise SystemExit(USAGE_EXIT) from None
+            self.refuse(str(e))
+
+    def refuse(self, message: str) -> None:
+        """Exit as for a bad item: ``error: message`` on stderr, status 2 (for checks across keys)."""
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(USAGE_EXIT)
+
+
+    def parse_into(self, cls, argv: Sequence[str] | None = None):
+        """``cls(**parse(argv))``; a ``ValueError`` from ``cls``'s own checks is refused like a bad item."""
+        args = self.parse(argv)
+        try:
+            return cls(**args)
+        except ValueError as e:
+            self.refuse(one_line(e))
 
 
 def check_fields(obj: Any, keys: Iterable[Key], prefix: str = "") -> None:

@@ -2,6 +2,7 @@
 
     python -m copl_jax.plot run=runs/hunt_cow-copl-focal[,runs/hunt_cow-copl-sparse] [out=curves.png]
         [metrics=success_rate,return_mean] [smooth=5]
+    python -m copl_jax.plot --help
 
 Each run's ``metrics.csv`` rows are grouped by env steps; a trailing moving average over ``smooth`` updates is
 applied per seed before the seeds are averaged.
@@ -10,14 +11,23 @@ applied per seed before the seeds are averaged.
 from __future__ import annotations
 
 import csv
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from copl_jax.world.cli import parse_key_values
+from copl_jax import cli
 
-DEFAULTS = {"run": "", "out": "", "metrics": "success_rate,return_mean", "smooth": "5"}
+COMMAND = cli.Command(
+    "python -m copl_jax.plot", __doc__.splitlines()[0],
+    cli.Key("run", cli.List(cli.Path(exists="dir", what="made by python -m copl_jax.train"), nonempty=True),
+            help="run directories, comma-separated; one curve each"),
+    cli.Key("out", cli.Optional(cli.Path(suffixes=(".png",))), None,
+            "the picture; null: RUN/curves.png of the first run"),
+    cli.Key("metrics", cli.List(cli.Str(nonempty=True), nonempty=True), ("success_rate", "return_mean"),
+            "metrics.csv columns, one panel each"),
+    cli.Key("smooth", cli.Int(ge=1), 5, "trailing moving average over this many updates, per seed"),
+    examples=("python -m copl_jax.plot run=runs/hunt_cow-copl-focal,runs/hunt_cow-copl-sparse smooth=10",),
+)
 
 
 def load_curves(run: str | Path, metric: str, smooth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -68,18 +78,13 @@ def plot(runs: list[str], metrics: list[str], out: str, smooth: int) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str]) -> None:
-    args = parse_key_values(argv, DEFAULTS)
-    runs = [r for r in args["run"].split(",") if r]
-    if not runs:
-        raise SystemExit("run=DIR[,DIR...] is required")
-    out = args["out"] or str(Path(runs[0]) / "curves.png")
-    try:
-        plot(runs, args["metrics"].split(","), out, int(args["smooth"]))
-    except (ValueError, FileNotFoundError) as e:
-        raise SystemExit(f"error: {e}") from None
+def main(argv: list[str] | None = None) -> None:
+    args = COMMAND.parse(argv)
+    out = args.out or str(Path(args.run[0]) / "curves.png")
+    with cli.user_errors():
+        plot(list(args.run), list(args.metrics), out, args.smooth)
     print(f"wrote {out}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

@@ -1,15 +1,12 @@
 """A GIF of a trained agent: the frame it sees, beside the confidence map of its target and the reward's map.
 
     python -m copl_jax.show_agent run=runs/hunt_cow-copl-focal [env=hunt_cow] [seed=0] [instruction=0] [out=...]
-
-``key=value`` arguments: run, env (default: the run's), instruction (index in the task set), seed (which trained
-seed's weights; default the first), episode_seed, greedy, scale, out (default RUN/agent_ENV_I.gif).
+    python -m copl_jax.show_agent --help          # every key with its type and default
 """
 
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import jax
@@ -17,12 +14,22 @@ import jax.numpy as jnp
 import numpy as np
 from PIL import Image, ImageDraw
 
-from copl_jax.world.cli import parse_key_values
+from copl_jax import cli
 from copl_jax.world.env import single_instruction
 from copl_jax.world.tasks import TASKS
 
-DEFAULTS = {"run": "", "env": "", "instruction": "0", "seed": "0", "episode_seed": "0", "greedy": "false",
-            "scale": "4", "out": ""}
+COMMAND = cli.Command(
+    "python -m copl_jax.show_agent", __doc__.splitlines()[0],
+    cli.Key("run", cli.Path(exists="dir", what="made by python -m copl_jax.train"), help="the trained run"),
+    cli.Key("env", cli.Optional(cli.Choice(*TASKS)), None, "the task set to play; null: the run's own"),
+    cli.Key("instruction", cli.Int(ge=0), 0, "index of the instruction in the task set"),
+    cli.Key("seed", cli.Int(ge=0), 0, "which of the run's trained seeds (0: the first)"),
+    cli.Key("episode_seed", cli.Int(ge=0), 0, "the episode's random key"),
+    cli.Key("greedy", cli.Bool(), False, "the most likely action instead of a sample"),
+    cli.Key("scale", cli.Int(ge=1), 4, "pixel upscaling of the frames"),
+    cli.Key("out", cli.Optional(cli.Path(suffixes=(".gif",))), None, "the GIF; null: RUN/agent_ENV_I.gif"),
+    examples=("python -m copl_jax.show_agent run=runs/hunt_cow-copl-focal env=hunt_sheep greedy=true",),
+)
 
 
 def heat(m: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
@@ -43,6 +50,8 @@ def agent_episode(run: str, env: str, instruction: int, seed_index: int, episode
     cfg, params, _ = load_run(run)
     env = env or cfg.env
     check_transfer(cfg.method, cfg.env, env)
+    if not 0 <= seed_index < cfg.seeds:
+        raise ValueError(f"seed={seed_index}; accepted: 0 to {cfg.seeds - 1} (the run trained {cfg.seeds} seed(s))")
     if not 0 <= instruction < len(TASKS[env]):
         raise ValueError(f"instruction={instruction}; accepted: 0..{len(TASKS[env]) - 1} for env={env}")
     eval_cfg = dataclasses.replace(cfg, env=env, seeds=1, final_slots=1, ppo=dataclasses.replace(
@@ -86,22 +95,17 @@ def compose(rgb, raw, reward_map, text: str, step: int, scale: int) -> Image.Ima
     return canvas
 
 
-def main(argv: list[str]) -> None:
-    args = parse_key_values(argv, DEFAULTS)
-    if not args["run"]:
-        raise SystemExit("run=DIR is required (a directory made by python -m copl_jax.train)")
-    try:
-        rgb, raw, reward_map, text, success = agent_episode(
-            args["run"], args["env"], int(args["instruction"]), int(args["seed"]), int(args["episode_seed"]),
-            args["greedy"].lower() in ("1", "true", "yes"))
-    except (ValueError, FileNotFoundError) as e:
-        raise SystemExit(f"error: {e}") from None
-    env = args["env"] or "trained"
-    out = args["out"] or str(Path(args["run"]) / f"agent_{env}_{args['instruction']}.gif")
-    images = [compose(rgb[t], raw[t], reward_map[t], text, t, int(args["scale"])) for t in range(len(rgb))]
-    images[0].save(out, save_all=True, append_images=images[1:], duration=80, loop=0)
+def main(argv: list[str] | None = None) -> None:
+    args = COMMAND.parse(argv)
+    with cli.user_errors():
+        rgb, raw, reward_map, text, success = agent_episode(args.run, args.env or "", args.instruction, args.seed,
+                                                            args.episode_seed, args.greedy)
+        env = args.env or "trained"
+        out = args.out or str(Path(args.run) / f"agent_{env}_{args.instruction}.gif")
+        images = [compose(rgb[t], raw[t], reward_map[t], text, t, args.scale) for t in range(len(rgb))]
+        images[0].save(out, save_all=True, append_images=images[1:], duration=80, loop=0)
     print(f"wrote {out}: {len(images)} frames of '{text}' ({'success' if success else 'no success'})")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

@@ -1,6 +1,7 @@
 """Success rate of the privileged expert and of a uniform random policy on every instruction of every task.
 
-    python experiments/expert_success.py [--episodes 200] [--tasks hunt_cow,hunting,...]
+    python experiments/expert_success.py [episodes=200] [tasks=hunt_cow,hunting,...] [seed=1234]
+    python experiments/expert_success.py --help
 
 Each instruction runs ``episodes`` episodes in parallel (one per env, first episode only), on terrain pools seeded
 apart from the default. Writes experiments/results/expert_success.{csv,md}.
@@ -8,7 +9,6 @@ apart from the default. Writes experiments/results/expert_success.{csv,md}.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import time
 from pathlib import Path
@@ -17,9 +17,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from copl_jax import cli
 from copl_jax.world import TASKS, expert, make, single_instruction
 
 RESULTS = Path(__file__).resolve().parent / "results"
+COMMAND = cli.Command(
+    "python experiments/expert_success.py", __doc__.splitlines()[0],
+    cli.Key("episodes", cli.Int(ge=1), 200, "episodes per instruction and policy"),
+    cli.Key("tasks", cli.List(cli.Choice(*TASKS), nonempty=True), tuple(TASKS), "task sets, comma-separated"),
+    cli.Key("seed", cli.Int(ge=0), 1234, "terrain pool seed (the default pool uses 0)"),
+    cli.Key("progress", cli.Bool(), True, "a progress bar over the instructions"),
+    examples=("python experiments/expert_success.py episodes=50 tasks=hunt_cow,milk_cow",),
+)
 
 
 def success_rate(env, params, policy, episodes: int, seed: int) -> tuple[float, float, float]:
@@ -51,14 +60,13 @@ def success_rate(env, params, policy, episodes: int, seed: int) -> tuple[float, 
     return float(success.mean()), float(failure.mean()), mean_len
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--tasks", default=",".join(TASKS))
-    parser.add_argument("--seed", type=int, default=1234, help="terrain pool seed (the default pool uses 0)")
-    args = parser.parse_args()
+def main(argv: list[str] | None = None):
+    from tqdm import tqdm
+
+    args = COMMAND.parse(argv)
     rows = []
-    for name in args.tasks.split(","):
+    bar = tqdm(total=sum(len(TASKS[name]) for name in args.tasks), desc="instructions", disable=not args.progress)
+    for name in args.tasks:
         env, params = make(name, seed=args.seed)
         for i, ins in enumerate(env.instructions):
             p = single_instruction(params, i)
@@ -68,15 +76,17 @@ def main():
             rows.append({"task": name, "instruction": ins.text, "expert_success": e[0], "expert_failure": e[1],
                          "expert_mean_steps": e[2], "random_success": r[0], "random_failure": r[1],
                          "max_steps": ins.max_steps})
-            print(f"{name:16s} {ins.text:22s} expert {e[0]:6.1%} (fail {e[1]:5.1%}, {e[2]:5.1f} steps)  "
-                  f"random {r[0]:6.1%} (fail {r[1]:5.1%})  [{time.time() - t0:.0f} s]", flush=True)
+            tqdm.write(f"{name:16s} {ins.text:22s} expert {e[0]:6.1%} (fail {e[1]:5.1%}, {e[2]:5.1f} steps)  "
+                       f"random {r[0]:6.1%} (fail {r[1]:5.1%})  [{time.time() - t0:.0f} s]")
+            bar.update(1)
+    bar.close()
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "expert_success.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     lines = [f"Expert and uniform random policy, {args.episodes} episodes per instruction "
-             f"(`python experiments/expert_success.py --episodes {args.episodes}`).", "",
+             f"(`python experiments/expert_success.py episodes={args.episodes}`).", "",
              "| task | instruction | expert success | expert failure | expert steps (mean, successes) | "
              "random success | random failure | max steps |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -1,8 +1,9 @@
 """Training success per bin of env steps, for runs side by side: the episode-weighted success rate of the training
 episodes that ended in each bin (sum of successes / sum of episodes, over every update and seed in it).
 
-    python experiments/learning_table.py runs/hunt_cow-copl-focal runs/hunt_cow-copl-sparse [--bin 100000]  # or CSVs
-        [--names focal,sparse] [--out experiments/results/NAME.md]
+    python experiments/learning_table.py runs=runs/hunt_cow-copl-focal,runs/hunt_cow-copl-sparse [bin=100000]
+        [names=focal,sparse] [out=experiments/results/NAME.md]             # runs: directories or metrics CSVs
+    python experiments/learning_table.py --help
 
 Cells read "success% (episodes)". Weighting by episodes, not averaging the per-update rates, keeps updates in
 which few episodes ended from counting as much as those in which many did.
@@ -10,9 +11,23 @@ which few episodes ended from counting as much as those in which many did.
 
 from __future__ import annotations
 
-import argparse
 import csv
 from pathlib import Path
+
+from copl_jax import cli
+
+COMMAND = cli.Command(
+    "python experiments/learning_table.py",
+    "Training success per bin of env steps, runs side by side: the episode-weighted success rate of the training "
+    "episodes that ended in each bin. Cells read 'success% (episodes)'.",
+    cli.Key("runs", cli.List(cli.Path(exists="any", what="a run directory or its metrics.csv"), nonempty=True),
+            help="the runs, comma-separated; one column each"),
+    cli.Key("bin", cli.Int(ge=1), 100_000, "env steps per bin"),
+    cli.Key("names", cli.Optional(cli.List(cli.Str(nonempty=True), nonempty=True)), None,
+            "column names, comma-separated; null: the run directories' names"),
+    cli.Key("out", cli.Optional(cli.Path(suffixes=(".md",))), None, "also write the table here"),
+    examples=("python experiments/learning_table.py runs=runs/a,runs/b names=focal,sparse bin=50000",),
+)
 
 
 def metrics_path(run: str | Path) -> Path:
@@ -65,21 +80,18 @@ def table(runs: list[str], names: list[str], bin_size: int) -> str:
     return "\n".join(lines)
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+")
-    parser.add_argument("--bin", type=int, default=100_000, help="env steps per bin")
-    parser.add_argument("--names", default=None, help="column names, comma-separated (default: run directories)")
-    parser.add_argument("--out", default=None, help="also write the table here")
-    args = parser.parse_args()
-    names = args.names.split(",") if args.names else [Path(r).name for r in args.runs]
-    if len(names) != len(args.runs):
-        raise SystemExit(f"--names has {len(names)} names for {len(args.runs)} runs; accepted: one name per run")
-    md = table(args.runs, names, args.bin)
+def main(argv: list[str] | None = None):
+    args = COMMAND.parse(argv)
+    runs = list(args.runs)
+    names = list(args.names) if args.names else [Path(r).name for r in runs]
+    if len(names) != len(runs):
+        COMMAND.refuse(f"names= has {len(names)} names for {len(runs)} runs; accepted: one name per run")
+    with cli.user_errors():
+        md = table(runs, names, args.bin)
     print(md)
     if args.out:
-        Path(args.out).write_text(f"Command: `python experiments/learning_table.py {' '.join(args.runs)} --bin "
-                                  f"{args.bin} --names {','.join(names)}`\n\n{md}\n")
+        Path(args.out).write_text(f"Command: `python experiments/learning_table.py runs={','.join(runs)} "
+                                  f"bin={args.bin} names={','.join(names)}`\n\n{md}\n")
 
 
 if __name__ == "__main__":

@@ -3,14 +3,14 @@ tiny configuration (8 x 12 frames, a random one-block grounding model, 8 envs x 
 losses and intrinsic rewards. Not a learning result: it proves the options compose, which the unit tests cover for
 only a few of them (each combination is its own XLA program, too slow to compile in the test suite).
 
-    python experiments/option_matrix.py [--only 0,3]
+    python experiments/option_matrix.py [only=0,3]
+    python experiments/option_matrix.py --help
 
 Writes experiments/results/option_matrix.md.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import tempfile
 import time
@@ -19,6 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from copl_jax import cli
 from copl_jax.grounding.clip import GroundingConfig, init_grounding
 from copl_jax.grounding.vit import ViTConfig
 from copl_jax.train import Trainer, run_config
@@ -53,11 +54,22 @@ def run_one(overrides: list[str], gparams) -> dict:
             "loss": loss.tolist(), "intrinsic": intrinsic.tolist(), "seconds": seconds}
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", default=None, help="indices of COMBINATIONS, comma-separated")
-    args = parser.parse_args()
-    picks = range(len(COMBINATIONS)) if args.only is None else [int(i) for i in args.only.split(",")]
+COMMAND = cli.Command(
+    "python experiments/option_matrix.py", "Every method, reward and grounding option of the trainer runs: two PPO "
+    "updates of each combination on a tiny configuration, checked for finite losses and intrinsic rewards.",
+    cli.Key("only", cli.Optional(cli.List(cli.Int(ge=0, le=len(COMBINATIONS) - 1), nonempty=True)), None,
+            "indices of the combinations to run, comma-separated; null: all of "
+            + ", ".join(f"{i} ({' '.join(c)})" for i, c in enumerate(COMBINATIONS))),
+    cli.Key("progress", cli.Bool(), True, "a progress bar over the combinations"),
+    examples=("python experiments/option_matrix.py only=0,3",),
+)
+
+
+def main(argv: list[str] | None = None):
+    from tqdm import tqdm
+
+    args = COMMAND.parse(argv)
+    picks = range(len(COMBINATIONS)) if args.only is None else list(args.only)
     gparams = init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING)
     lines = ["# Option matrix: every trainer option composes (tiny config, 2 updates each)", "",
              f"Command: `python experiments/option_matrix.py`; tiny overrides: `{' '.join(TINY)}`; random one-block "
@@ -65,13 +77,13 @@ def main():
              "| overrides | metric rows (updates x seeds) | finite | PPO loss per row | intrinsic reward per step | "
              "wall s (compile included) |", "|---|---|---|---|---|---|"]
     ok = True
-    for i in picks:
+    for i in tqdm(picks, desc="combinations", disable=not args.progress):
         r = run_one(COMBINATIONS[i], gparams)
         ok &= r["finite"]
         line = (f"| `{' '.join(COMBINATIONS[i])}` | {r['rows']} | {'yes' if r['finite'] else 'NO'} | "
                 f"{', '.join(f'{v:.3g}' for v in r['loss'])} | {', '.join(f'{v:.3g}' for v in r['intrinsic'])} | "
                 f"{r['seconds']:.0f} |")
-        print(line, flush=True)
+        tqdm.write(line)
         lines.append(line)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "option_matrix.md").write_text("\n".join(lines) + "\n")

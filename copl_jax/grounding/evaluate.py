@@ -1,7 +1,13 @@
 """Evaluation of a grounding model on frames and expert episodes from seeds never used in pretraining.
 
-    python -m copl_jax.grounding.evaluate                       # shipped weights -> experiments/results/grounding.md
-    python -m copl_jax.grounding.evaluate weights=runs/x/export frames=256 episodes=4
+    python -m copl_jax.grounding.evaluate                       # shipped weights -> grounding_eval/
+    python -m copl_jax.grounding.evaluate weights=runs/x/export frames=256 episodes=4 out=runs/x/eval
+    python -m copl_jax.grounding.evaluate out=experiments/results images=docs/images/grounding update_manifest=true
+    python -m copl_jax.grounding.evaluate --help
+
+Writes ``OUT/grounding.md`` (the report), ``OUT/figures.json`` and the pictures (``OUT/images/`` unless
+``images=``) into the directory ``out=``; the weights' manifest gets the figures only with ``update_manifest=true``
+(the last command above is how the shipped results are remade).
 
 Per target word, split into the targets the policy trains on and those it never sees:
 - detection (the paper's appendix rule): a (frame, word) pair counts when the word's classes cover at least one
@@ -14,12 +20,13 @@ Per target word, split into the targets the policy trains on and those it never 
 - Spearman correlation with the target distance along expert episodes of hunting tasks, over steps with the target
   in view: the focal reward on the denoised map, and MineCLIP's reward on the last 16 frames (paper: focal -0.70
   to -0.84, MineCLIP -0.37 to -0.59).
-Pictures of a frame, its raw map, its denoised map and the ground truth for every word go to docs/images/grounding/.
+Pictures of a frame, its raw map, its denoised map and the ground truth for every word go beside the report.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 import time
 from functools import partial
@@ -31,7 +38,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.stats import spearmanr
+from tqdm import tqdm
 
+from copl_jax import cli
 from copl_jax.grounding import data
 from copl_jax.grounding.clip import (GroundingParams, clamped_logit_scale, embed_words, encode_frames, encode_video,
                                      target_embeddings, task_confidence_maps)
@@ -147,7 +156,7 @@ def truth_patch_for(params: GroundingParams, truth_patch: int = 0) -> int:
 
 
 def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED, chunk: int = 128,
-                    pool_size: int = 8, truth_patch: int = 0) -> dict[str, Any]:
+                    pool_size: int = 8, truth_patch: int = 0, progress: bool = False) -> dict[str, Any]:
     """Detection / false positives / IoU per target and zero-shot animal classification on random scenes.
 
     ``truth_patch``: judge on a grid of patches this size instead of the model's own (``truth_patch_for``), so that
@@ -163,7 +172,7 @@ def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED,
     keep = {"rgb": [], "confidence": [], "denoised": [], "fraction": []}
     cls_true, cls_pred = [], []
     key = jax.random.PRNGKey(seed)
-    for i in range((frames + chunk - 1) // chunk):
+    for i in tqdm(range((frames + chunk - 1) // chunk), desc=f"frames ({chunk} a batch)", disable=not progress):
         scenes = sample(jax.random.fold_in(key, i))
         image_emb, conf, den, frac = _frame_outputs(params, words, scenes.rgb, scenes.seg, class_ids, truth_patch)
         conf, den, frac = np.asarray(conf), np.asarray(den), np.asarray(frac)
@@ -248,7 +257,8 @@ def _windows(image_emb: np.ndarray, first: np.ndarray, blank: np.ndarray, length
     return out
 
 
-def evaluate_rewards(params: GroundingParams, episodes: int, steps: int, seed: int = EVAL_SEED) -> dict[str, Any]:
+def evaluate_rewards(params: GroundingParams, episodes: int, steps: int, seed: int = EVAL_SEED,
+                     progress: bool = False) -> dict[str, Any]:
     """Spearman correlation of the focal and MineCLIP rewards with target distance, steps with the target in view."""
     cfg = params.image.config
     kernel = gaussian_kernel(*cfg.grid)
@@ -257,7 +267,7 @@ def evaluate_rewards(params: GroundingParams, episodes: int, steps: int, seed: i
     enc = jax.jit(encode_frames)
     video = jax.jit(encode_video)
     results = {}
-    for a_index, animal in enumerate(HUNT_ANIMALS):
+    for a_index, animal in enumerate(tqdm(HUNT_ANIMALS, desc="expert episodes", disable=not progress)):
         rgb, distance, in_view, first = (np.asarray(x) for x in expert_episodes(animal, episodes, steps, seed,
                                                                                 cfg.image_hw))
         flat = rgb.reshape(-1, *rgb.shape[2:])
@@ -323,7 +333,11 @@ def _fmt(x: float, pct: bool = True) -> str:
     return f"{100 * x:.1f}%" if pct else f"{x:.2f}"
 
 
-def report(frames: dict[str, Any], rewards: dict[str, Any], meta: dict[str, Any], image_dir: str) -> str:
+def report(frames: dict[str, Any], rewards: dict[str, Any], meta: dict[str, Any], image_dir: str,
+           image_link: str | None = None) -> str:
+    """The Markdown report; ``image_link``: the pictures' directory relative to the report (default: ``image_dir``
+    seen from experiments/results/, where the shipped report lives)."""
+    link = f"../../{image_dir}" if image_link is None else image_link
     lines = ["# Grounding evaluation", "",
              f"Weights: `{meta['weights']}` ({meta.get('steps', '?')} pretraining steps). Frames: {frames['frames']} "
              f"random scenes on terrain seed {frames['seed']} (pretraining used seed {data.PRETRAIN_SEED}); "
@@ -365,22 +379,33 @@ def report(frames: dict[str, Any], rewards: dict[str, Any], meta: dict[str, Any]
                      f"{_fmt(r['focal_nonzero'])} | {_fmt(r['mineclip'], False)} | {_fmt(r['mineclip_nonzero'])} |")
     if image_dir:
         lines += ["", f"Confidence maps (frame, raw map, denoised map, ground truth) per target: `{image_dir}/`.", ""]
-        lines += [f"![{w}](../../{image_dir}/{w.replace(' ', '_')}.png)" for w in EVAL_TARGETS]
+        lines += [f"![{w}]({link}/{w.replace(' ', '_')}.png)" for w in EVAL_TARGETS]
     return "\n".join(lines) + "\n"
 
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
     weights: str = ""  # a directory with grounding.npz + manifest.json; "" = the shipped assets
-    frames: int = 512
-    episodes: int = 8
-    steps: int = 120
-    seed: int = EVAL_SEED
-    out: str = "experiments/results/grounding.md"
-    images: str = "docs/images/grounding"
-    update_manifest: bool = True  # write the figures into the weights' manifest
+    frames: int = 512  # random scenes for the per-class figures
+    episodes: int = 8  # expert episodes per hunting task for the reward correlations
+    steps: int = 120  # steps per expert episode
+    seed: int = EVAL_SEED  # terrain and keys (pretraining uses another)
+    out: str = "grounding_eval"  # the directory for grounding.md, figures.json and the pictures
+    images: str = ""  # the pictures' directory; "" = OUT/images
+    pictures: bool = True  # one picture per target word (frame, raw map, denoised map, ground truth)
+    update_manifest: bool = False  # also write the figures into the weights' manifest.json
     rewards: bool = True  # the expert-episode correlations (false: frames only, for quick comparisons)
     truth_patch: int = 0  # ground-truth patch size in pixels; 0 = the model's own (4: judge a 5 x 8 model at 10 x 16)
+    progress: bool = True  # progress bars
+
+
+EVAL_TYPES = {
+    "weights": cli.Path(exists="dir", what="grounding.npz and manifest.json", empty_ok=True),
+    **{name: cli.Int(ge=1) for name in ("frames", "episodes", "steps")},
+    "seed": cli.Int(ge=0), "truth_patch": cli.Int(ge=0), "out": cli.Path(), "images": cli.Path(empty_ok=True),
+}
+REPORT_FILE = "grounding.md"
+FIGURES_FILE = "figures.json"
 
 
 def summary(frames: dict[str, Any], rewards: dict[str, Any]) -> dict[str, Any]:
@@ -391,31 +416,45 @@ def summary(frames: dict[str, Any], rewards: dict[str, Any]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
+    import json
+
     from copl_jax.grounding.pretrain import parse_key_values
     from copl_jax.grounding.pretrained import ASSETS, load_pretrained, read_manifest, write_manifest
 
-    cfg = parse_key_values(EvalConfig, sys.argv[1:] if argv is None else argv)
-    directory = Path(cfg.weights) if cfg.weights else ASSETS
-    params = load_pretrained(directory)
-    manifest = read_manifest(directory)
-    t0 = time.time()
-    frames = evaluate_frames(params, cfg.frames, cfg.seed, truth_patch=cfg.truth_patch)
-    rewards = evaluate_rewards(params, cfg.episodes, cfg.steps, cfg.seed) if cfg.rewards else {}
-    if cfg.images:
-        save_pictures(frames["examples"], Path(cfg.images))
-    argv_text = " ".join(sys.argv[1:] if argv is None else argv)
-    meta = {"weights": str(directory), "steps": manifest.get("steps"), "seed": cfg.seed,
-            "patch": params.image.config.patch,
-            "command": f"python -m copl_jax.grounding.evaluate {argv_text}".strip(), "wall_s": time.time() - t0}
-    Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(cfg.out).write_text(report(frames, rewards, meta, cfg.images))
-    figures = summary(frames, rewards)
-    if cfg.update_manifest:
-        # A frames-only run (rewards=false) keeps the reward correlations an earlier full run recorded.
-        earlier = manifest.get("evaluation", {}).get("spearman", {})
-        recorded = figures if cfg.rewards else dict(figures, spearman=earlier)
-        write_manifest(directory, dict(manifest, evaluation=recorded))
-    print(Path(cfg.out).read_text())
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cfg = parse_key_values(EvalConfig, argv, EVAL_TYPES, "python -m copl_jax.grounding.evaluate",
+                           "Score a grounding model's confidence maps per target word on unseen seeds, and its "
+                           "focal and MineCLIP-style rewards along expert episodes; writes a report into out=.")
+    with cli.user_errors():
+        directory = Path(cfg.weights) if cfg.weights else ASSETS
+        params = load_pretrained(directory)
+        manifest = read_manifest(directory)
+        out = Path(cfg.out)
+        images = Path(cfg.images) if cfg.images else out / "images"
+        t0 = time.time()
+        frames = evaluate_frames(params, cfg.frames, cfg.seed, truth_patch=cfg.truth_patch, progress=cfg.progress)
+        rewards = (evaluate_rewards(params, cfg.episodes, cfg.steps, cfg.seed, progress=cfg.progress)
+                   if cfg.rewards else {})
+        out.mkdir(parents=True, exist_ok=True)
+        if cfg.pictures:
+            save_pictures(frames["examples"], images)
+        meta = {"weights": str(directory), "steps": manifest.get("steps"), "seed": cfg.seed,
+                "patch": params.image.config.patch,
+                "command": f"python -m copl_jax.grounding.evaluate {' '.join(argv)}".strip(),
+                "wall_s": time.time() - t0}
+        text = report(frames, rewards, meta, str(images) if cfg.pictures else "",
+                      os.path.relpath(images, out).replace(os.sep, "/"))
+        (out / REPORT_FILE).write_text(text)
+        figures = summary(frames, rewards)
+        (out / FIGURES_FILE).write_text(json.dumps(figures, indent=2) + "\n")
+        if cfg.update_manifest:
+            # A frames-only run (rewards=false) keeps the reward correlations an earlier full run recorded.
+            earlier = manifest.get("evaluation", {}).get("spearman", {})
+            recorded = figures if cfg.rewards else dict(figures, spearman=earlier)
+            write_manifest(directory, dict(manifest, evaluation=recorded))
+    print(text)
+    print(f"wrote {out / REPORT_FILE} and {out / FIGURES_FILE}" + (f", pictures in {images}/" if cfg.pictures else "")
+          + (f"; figures recorded in {directory / 'manifest.json'}" if cfg.update_manifest else ""))
     return figures
 
 

@@ -55,12 +55,14 @@ import optax
 import orbax.checkpoint as ocp
 from flax import struct
 
+from copl_jax import cli
 from copl_jax.grounding import data
 from copl_jax.grounding.clip import (GROUNDING_CONFIGS, LOGIT_SCALE_MAX, GroundingConfig, GroundingParams,
                                      clamped_logit_scale, encode_frames, encode_text, encode_video, init_grounding)
 from copl_jax.grounding.layers import shrink_mlp
 from copl_jax.grounding.prompts import NUM_TEMPLATES, template_tokens
 from copl_jax.grounding.vit import coarsen_patches, encode_image
+from copl_jax.world.terrain import SPAWN_MARGIN
 
 
 @dataclasses.dataclass(frozen=True)
@@ -493,26 +495,36 @@ def plot_losses(log_path: Path, png_path: Path) -> None:
     plt.close(fig)
 
 
-def parse_key_values(cls, argv: list[str]):
-    """``key=value`` arguments -> ``cls(...)`` (a dataclass), each value converted to its field's default type."""
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for arg in argv:
-        if "=" not in arg:
-            raise SystemExit(f"arguments are key=value; got {arg!r}; keys: {', '.join(fields)}")
-        k, v = arg.split("=", 1)
-        if k not in fields:
-            raise SystemExit(f"unknown key {k!r}; keys: {', '.join(fields)}")
-        default = fields[k].default
-        if isinstance(default, bool):
-            kwargs[k] = v.lower() in ("1", "true", "yes")
-        else:
-            kwargs[k] = type(default)(v)
-    return cls(**kwargs)
+def parse_key_values(cls, argv: list[str] | None, types: dict | None = None, prog: str = "this command",
+                     purpose: str = ""):
+    """``key=value`` arguments -> ``cls(...)`` (a dataclass), each value of its field's type (``copl_jax.cli``):
+    ``--help`` lists the fields, a bad item or a value ``cls`` refuses exits with one line."""
+    return cli.Command(prog, purpose, *cli.from_dataclass(cls, types)).parse_into(cls, argv)
 
 
-def parse_args(argv: list[str]) -> PretrainConfig:
-    return parse_key_values(PretrainConfig, argv)
+def _weights_dir(what: str) -> cli.Path:
+    return cli.Path(exists="dir", what=what, empty_ok=True)
+
+
+# Ranges beyond the defaults' types; the rest (probabilities, the region grid, the model) PretrainConfig checks.
+PRETRAIN_TYPES = {
+    **{name: cli.Int(ge=1) for name in ("steps", "batch", "regions", "clips_per_task", "templates_per_word",
+                                          "pool_size", "ckpt_every", "keep", "log_every")},
+    **{name: cli.Int(ge=0) for name in ("warmup", "seed", "video_every")},
+    **{name: cli.Float(ge=0) for name in ("weight_decay", "clip_weight", "mil_weight", "readout_weight",
+                                            "explain_weight", "sparsity_weight", "expand_weight", "expand_sharpness",
+                                            "region_weight", "fine_region_weight", "area_weight", "video_weight",
+                                            "max_minutes")},
+    "lr": cli.Float(gt=0), "grad_clip": cli.Float(gt=0), "model": cli.Choice("", *GROUNDING_CONFIGS),
+    "world_size": cli.Int(ge=2 * SPAWN_MARGIN + 4),
+    "out": cli.Path(), "export": cli.Path(empty_ok=True),
+    "init": _weights_dir("grounding.npz and manifest.json, e.g. an earlier export"),
+}
+
+
+def parse_args(argv: list[str] | None) -> PretrainConfig:
+    return parse_key_values(PretrainConfig, argv, PRETRAIN_TYPES, "python -m copl_jax.grounding.pretrain",
+                            "Pretrain the grounding model on the world's own frames; out= resumes if it holds a run.")
 
 
 @functools.lru_cache(maxsize=4)
@@ -623,8 +635,9 @@ def _lineage(cfg: PretrainConfig, command: str, steps: int, timing: dict) -> dic
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = parse_args(sys.argv[1:] if argv is None else argv)
-    run(cfg)
+    cfg = parse_args(argv)
+    with cli.user_errors():
+        run(cfg)
 
 
 if __name__ == "__main__":

@@ -301,7 +301,7 @@ def train_help() -> str:
     lines = ["usage: python -m copl_jax.train [group=option ...] [key=value ...]", "",
              textwrap.fill("Train the PPO-GRU agent on a task set of the voxel world; the run directory (out_dir) "
                            "holds config.json, metrics.csv and checkpoints, and running the same command again "
-                           "resumes it.", 100), "",
+                           "resumes it.", 110), "",
              "config groups (copl_jax/conf/GROUP/OPTION.yaml):"]
     for group in GROUPS:
         lines.append(f"  {group}=NAME    default {defaults.get(f'{group}.name')}")
@@ -321,7 +321,7 @@ def train_help() -> str:
               textwrap.fill("Bad values are refused before anything is built, in one line. Errors during a run print "
                             f"one line too; {cli.DEBUG_VARIABLES[0]}=1 (or HYDRA_FULL_ERROR=1) shows the traceback. "
                             "Hydra's own flags still work: --cfg job prints the composed config, --hydra-help lists "
-                            "Hydra's options, -m sweeps.", 100),
+                            "Hydra's options, -m sweeps.", 110),
               "", "examples:",
               "  python -m copl_jax.train env=hunt_cow reward=focal seeds=2 total_steps=500000",
               "  python -m copl_jax.train env=hunting ppo=paper ppo.lr=3e-4 max_minutes=60 out_dir=runs/h1"]

@@ -1,40 +1,40 @@
 """Play the privileged expert (or a random policy) on a task and report success and speed.
 
     python -m copl_jax.world task=hunting episodes=64 policy=expert
-
-Arguments are ``key=value`` pairs: task (one of copl_jax.world.TASKS), episodes, policy (expert | random), seed.
+    python -m copl_jax.world --help
 """
 
 from __future__ import annotations
 
-import sys
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from copl_jax import cli
 from copl_jax.world import TASKS, expert, make
-from copl_jax.world.cli import parse_key_values
 
-DEFAULTS = {"task": "hunting", "episodes": "64", "policy": "expert", "seed": "0"}
 POLICIES = {"expert": expert.act, "random": expert.random_act}
+COMMAND = cli.Command(
+    "python -m copl_jax.world", __doc__.splitlines()[0],
+    cli.Key("task", cli.Choice(*sorted(TASKS)), "hunting", "the task set"),
+    cli.Key("episodes", cli.Int(ge=1), 64, "episodes played side by side (one per env)"),
+    cli.Key("policy", cli.Choice(*POLICIES), "expert", "the privileged expert or a uniform random policy"),
+    cli.Key("seed", cli.Int(ge=0), 0, "the episodes' random key"),
+    examples=("python -m copl_jax.world task=hunt_cow episodes=256 policy=random",),
+)
 
 
-def parse(argv: list[str]) -> dict[str, str]:
-    args = parse_key_values(argv, DEFAULTS)
-    if args["task"] not in TASKS:
-        raise SystemExit(f"unknown task {args['task']!r}; accepted: {', '.join(sorted(TASKS))}")
-    if args["policy"] not in POLICIES:
-        raise SystemExit(f"unknown policy {args['policy']!r}; accepted: {', '.join(POLICIES)}")
-    return args
+def parse(argv: list[str] | None) -> cli.Args:
+    return COMMAND.parse(argv)
 
 
-def main(argv: list[str]) -> None:
+def main(argv: list[str] | None = None) -> None:
     args = parse(argv)
-    env, params = make(args["task"])
-    policy = POLICIES[args["policy"]]
-    episodes = int(args["episodes"])
+    env, params = make(args.task)
+    policy = POLICIES[args.policy]
+    episodes = args.episodes
     steps = int(params.tasks.max_steps.max())
 
     def run(key):
@@ -52,14 +52,15 @@ def main(argv: list[str]) -> None:
         return success, task_ids[0]
 
     run = jax.jit(jax.vmap(run))
-    keys = jax.random.split(jax.random.PRNGKey(int(args["seed"])), episodes)
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), episodes)
+    print(f"compiling and running {episodes} episodes of {args.task} ({steps} steps each) ...", flush=True)
     t0 = time.perf_counter()
     jax.block_until_ready(run(keys))
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     success, task_ids = map(np.asarray, jax.block_until_ready(run(keys)))
     elapsed = time.perf_counter() - t0
-    print(f"{args['policy']} on {args['task']}: {episodes} episodes, success {success.mean():.1%} "
+    print(f"{args.policy} on {args.task}: {episodes} episodes, success {success.mean():.1%} "
           f"({episodes * steps / elapsed:,.0f} env steps/s after {compile_s:.0f} s of compilation)")
     for i, ins in enumerate(env.instructions):
         mask = task_ids == i
@@ -68,4 +69,4 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

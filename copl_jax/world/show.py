@@ -5,29 +5,39 @@
     python -m copl_jax.world.show gallery=animals out=docs/images/animals.png
     python -m copl_jax.world.show gallery=biomes out=docs/images/biomes.png
 
-Each picture is the RGB frame with the ground-truth segmentation beside it, in colour. Arguments are ``key=value``:
-task, out, seed, frame (PNG only), scale (pixel upscaling), gallery (animals | biomes), height, width.
+Each picture is the RGB frame with the ground-truth segmentation beside it, in colour. ``--help`` lists the keys.
 """
 
 from __future__ import annotations
-
-import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from PIL import Image
 
+from copl_jax import cli
 from copl_jax.world import TASKS, expert, make
-from copl_jax.world.cli import parse_key_values
 from copl_jax.world.blocks import BIOME, BIOME_NAMES
 from copl_jax.world.classes import NUM_CLASSES
 from copl_jax.world.mob_types import MOB_NAMES
 from copl_jax.world.render import render
 
-DEFAULTS = {"task": "hunt_cow", "out": "hunt_cow.gif", "seed": "0", "frame": "0", "scale": "3", "gallery": "",
-            "height": "", "width": ""}
 GALLERIES = ("animals", "biomes")
+COMMAND = cli.Command(
+    "python -m copl_jax.world.show", __doc__.splitlines()[0],
+    cli.Key("task", cli.Choice(*sorted(TASKS)), "hunt_cow", "the task set of the expert episode"),
+    cli.Key("out", cli.Path(suffixes=(".gif", ".png")), "hunt_cow.gif",
+            ".gif: the whole episode; .png: one frame, or the gallery"),
+    cli.Key("seed", cli.Int(ge=0), 0, "the episode's random key"),
+    cli.Key("frame", cli.Int(ge=0), 0, "which step of the episode a .png shows (the last if past the end)"),
+    cli.Key("scale", cli.Int(ge=1), 3, "pixel upscaling"),
+    cli.Key("gallery", cli.Optional(cli.Choice(*GALLERIES)), None, "one frame per animal or per biome instead"),
+    cli.Key("height", cli.Optional(cli.Int(ge=1)), None, "frame height in pixels; null: make()'s default"),
+    cli.Key("width", cli.Optional(cli.Int(ge=1)), None, "frame width in pixels; null: make()'s default"),
+    cli.Key("progress", cli.Bool(), True, "a progress bar over a gallery's pictures"),
+    examples=("python -m copl_jax.world.show task=hunt_cow out=frame.png frame=10",
+              "python -m copl_jax.world.show gallery=animals out=animals.png"),
+)
 
 
 def segmentation_palette() -> np.ndarray:
@@ -70,15 +80,17 @@ def expert_frames(task: str, seed: int, overrides: dict) -> list[tuple[np.ndarra
     return list(zip(rgb[keep], seg[keep]))
 
 
-def gallery(kind: str, overrides: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+def gallery(kind: str, overrides: dict, progress: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
     """One frame per animal (standing 3.5 blocks ahead on plains) or per biome (a look from a start column)."""
+    from tqdm import tqdm
+
     frames = []
     if kind == "animals":
         env, params = make("hunt_cow", pool_size=1, **overrides)
         state = env.reset_state(jax.random.PRNGKey(0), params)
         ahead = state.agent.pos + 3.5 * jnp.array([-jnp.sin(jnp.deg2rad(state.agent.yaw)), 0.0,
                                                     jnp.cos(jnp.deg2rad(state.agent.yaw))])
-        for kind_id in range(len(MOB_NAMES)):
+        for kind_id in tqdm(range(len(MOB_NAMES)), desc="animals", disable=not progress):
             mobs = state.mobs
             alive = jnp.arange(mobs.kind.shape[0]) == 0
             pos = mobs.pos.at[0].set(ahead.at[1].set(state.agent.pos[1]))
@@ -87,7 +99,7 @@ def gallery(kind: str, overrides: dict) -> list[tuple[np.ndarray, np.ndarray]]:
             rgb, seg = render(one, params)
             frames.append((np.asarray(rgb), np.asarray(seg)))
     else:
-        for biome in BIOME_NAMES:
+        for biome in tqdm(BIOME_NAMES, desc="biomes", disable=not progress):
             task = {"plains": "hunt_cow", "forest": "chop_tree", "flower_forest": "harvest", "river": "harvest_unseen"}
             env, params = make(task[biome], pool_size=1, **overrides)
             for i in range(64):
@@ -99,42 +111,38 @@ def gallery(kind: str, overrides: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     return frames
 
 
-def main(argv: list[str]) -> None:
-    args = parse_key_values(argv, DEFAULTS)
-    if args["gallery"] and args["gallery"] not in GALLERIES:
-        raise SystemExit(f"unknown gallery {args['gallery']!r}; accepted: {', '.join(GALLERIES)}")
-    if not args["gallery"] and args["task"] not in TASKS:
-        raise SystemExit(f"unknown task {args['task']!r}; accepted: {', '.join(sorted(TASKS))}")
-    out, scale = args["out"], int(args["scale"])
-    if not out.endswith((".gif", ".png")):
-        raise SystemExit(f"out={out!r}: accepted endings .gif (an episode) and .png (one frame or a gallery)")
+def main(argv: list[str] | None = None) -> None:
+    args = COMMAND.parse(argv)
+    out, scale = args.out, args.scale
     overrides = {"render": True}
-    if args["height"]:
-        overrides["image_height"] = int(args["height"])
-    if args["width"]:
-        overrides["image_width"] = int(args["width"])
+    if args.height is not None:
+        overrides["image_height"] = args.height
+    if args.width is not None:
+        overrides["image_width"] = args.width
 
-    if args["gallery"]:
-        tiles = [side_by_side(rgb, seg, scale) for rgb, seg in gallery(args["gallery"], overrides)]
-        columns = 2
-        rows = (len(tiles) + columns - 1) // columns
-        sheet = Image.new("RGB", (columns * tiles[0].width + 4 * (columns - 1), rows * tiles[0].height + 4 * (rows - 1)),
-                          "white")
-        for i, tile in enumerate(tiles):
-            sheet.paste(tile, ((i % columns) * (tile.width + 4), (i // columns) * (tile.height + 4)))
-        sheet.save(out)
-        print(f"wrote {out}: {args['gallery']} gallery, {len(tiles)} pictures")
-        return
-    frames = expert_frames(args["task"], int(args["seed"]), overrides)
-    if out.endswith(".png"):
-        index = min(int(args["frame"]), len(frames) - 1)
-        side_by_side(*frames[index], scale).save(out)
-        print(f"wrote {out}: frame {index} of {len(frames)} of an expert episode of {args['task']}")
-    else:
-        images = [side_by_side(rgb, seg, scale) for rgb, seg in frames]
-        images[0].save(out, save_all=True, append_images=images[1:], duration=50, loop=0)
-        print(f"wrote {out}: {len(images)} frames of an expert episode of {args['task']}")
+    with cli.user_errors():
+        if args.gallery:
+            tiles = [side_by_side(rgb, seg, scale) for rgb, seg in gallery(args.gallery, overrides, args.progress)]
+            columns = 2
+            rows = (len(tiles) + columns - 1) // columns
+            sheet = Image.new("RGB", (columns * tiles[0].width + 4 * (columns - 1),
+                                      rows * tiles[0].height + 4 * (rows - 1)), "white")
+            for i, tile in enumerate(tiles):
+                sheet.paste(tile, ((i % columns) * (tile.width + 4), (i // columns) * (tile.height + 4)))
+            sheet.save(out)
+            print(f"wrote {out}: {args.gallery} gallery, {len(tiles)} pictures")
+            return
+        print(f"compiling and running an expert episode of {args.task} ...", flush=True)
+        frames = expert_frames(args.task, args.seed, overrides)
+        if out.endswith(".png"):
+            index = min(args.frame, len(frames) - 1)
+            side_by_side(*frames[index], scale).save(out)
+            print(f"wrote {out}: frame {index} of {len(frames)} of an expert episode of {args.task}")
+        else:
+            images = [side_by_side(rgb, seg, scale) for rgb, seg in frames]
+            images[0].save(out, save_all=True, append_images=images[1:], duration=50, loop=0)
+            print(f"wrote {out}: {len(images)} frames of an expert episode of {args.task}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()
