@@ -40,16 +40,15 @@ import numpy as np
 from copl_jax import cli
 from copl_jax.world.blocks import ITEM_NAMES
 from copl_jax.world.env import make
-from copl_jax.world.physics import MOVE, INTERACT
+from copl_jax.world.physics import INTERACT, MOVE
 from copl_jax.world.render import render
 from copl_jax.world.terrain import SPAWN_MARGIN
 from copl_jax.world.tasks import TASKS
 
 MAP_MODES = ("false", "true", "oracle")
 
-# Controls held down (repeat every tick) and camera controls (one step per press: a 30-degree turn repeated at the
-# tick rate spins too fast to aim).
-HELD_CONTROLS = ("forward", "back", "left", "right", "jump", "sneak", "sprint", "attack", "use")
+# The camera acts once per press (a 30-degree turn repeated at the tick rate spins too fast to aim); every other
+# control repeats each tick while held.
 CAMERA_CONTROLS = ("yaw_left", "yaw_right", "pitch_up", "pitch_down")
 # Which movement wins when several are held (the world takes one per step).
 MOVE_PRIORITY = ("sneak", "sprint", "forward", "back", "left", "right")
@@ -200,12 +199,11 @@ class PlaySession:
         """A new episode (``reset``) or one step, then the frame (and confidence map) the player sees next."""
         k_reset, k_step = jax.random.split(key)
         lean = self.params.replace(render=False)  # the frame is rendered below, once, with its segmentation
-        _, stepped, reward, terminated, truncated, info = self.env.step_env(k_step, state, action, lean)
+        _, stepped, reward, _, truncated, info = self.env.step_env(k_step, state, action, lean)
         state = _tree_select(reset, self.env.reset_state(k_reset, lean), stepped)
         rgb, seg = render(state, self.params)
-        out = {"rgb": rgb, "reward": jnp.where(reset, 0.0, reward), "terminated": terminated & ~reset,
-               "truncated": truncated & ~reset, "success": info["success"] & ~reset,
-               "failure": info["failure"] & ~reset}
+        out = {"rgb": rgb, "reward": jnp.where(reset, 0.0, reward), "truncated": truncated & ~reset,
+               "success": info["success"] & ~reset, "failure": info["failure"] & ~reset}
         if self.grounder is not None:
             from copl_jax.train.rollout import ground
 
