@@ -12,6 +12,7 @@ import chex
 import jax
 import jax.numpy as jnp
 
+from copl_jax import cli
 from copl_jax.world import physics, terrain
 from copl_jax.world.blocks import BIOME, NUM_ITEMS
 from copl_jax.world.draws import integers, scaled, uniforms
@@ -122,8 +123,17 @@ class VoxelWorld:
     # ------------------------------------------------------------------------------------------------ step
     def step(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams,
              final_rgb: bool = False):
-        """One tick. ``action`` is int32[2] (movement, interaction). Auto-resets finished episodes; the observation
-        before the reset is ``info['final_observation']``.
+        """One tick. ``action`` is int32[2] (movement, interaction): indices into ``MOVE_NAMES`` and
+        ``INTERACT_NAMES``. Auto-resets finished episodes; the observation before the reset is
+        ``info['final_observation']``.
+
+        Nothing checks ``action`` (a jitted step cannot raise). It is cast with ``jnp.asarray(action, jnp.int32)``,
+        so a float is truncated toward zero (1.7 -> 1, -0.5 -> 0; NaN and inf cast to an unspecified integer). Each
+        rule then compares the action to its own index, so after the cast a movement outside 0..11 or an
+        interaction outside 0..2 matches none and that half does what 0 (noop) does: [20, 5] and [-1, 0] step
+        exactly as [0, 0]. Only ``prev_action`` (state and observation) keeps the value as cast, [20, 5] or
+        [-1, 0]. ``copl_jax.world.gymnasium`` refuses such actions with a ValueError; ``copl_jax.world.gymnax``
+        (jitted too) takes an action outside its space as the no-op (its module docstring says how).
 
         The frame is rendered once, for the state each env shows next (the reset state where an episode ended).
         ``final_observation`` has every field but ``rgb``; ``final_rgb=True`` renders the pre-reset frame too, which
@@ -220,6 +230,20 @@ class WorldConfig:
     success_reward: float = 100.0
 
 
+# What each WorldConfig field accepts (make's overrides are checked against it).
+CONFIG_KEYS = (
+    cli.Key("world_size", cli.Int(ge=2 * terrain.SPAWN_MARGIN + 4)),
+    cli.Key("world_height", cli.Int(ge=12)),
+    *(cli.Key(name, cli.Int(ge=1)) for name in ("pool_size", "max_mobs", "image_height", "image_width")),
+    cli.Key("seed", cli.Int(ge=0)),
+    cli.Key("render", cli.Bool()),
+    cli.Key("vertical_fov", cli.Float(gt=0, lt=180)),
+    *(cli.Key(name, cli.Float(gt=0)) for name in ("view_distance", "reach_mob", "reach_block")),
+    cli.Key("pickup_delay", cli.Int(ge=0)),
+    cli.Key("success_reward", cli.Float()),
+)
+
+
 def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
     """The environment and parameters of task set ``name`` (see ``TASKS``); ``overrides`` set ``WorldConfig``."""
     instructions = check_task_name(name)
@@ -229,12 +253,7 @@ def make(name: str, **overrides) -> tuple[VoxelWorld, EnvParams]:
         raise ValueError(f"unknown override(s) {', '.join(map(repr, unknown))} for make({name!r}); accepted: "
                          f"{', '.join(sorted(fields))}")
     config = WorldConfig(**overrides)
-    if config.world_size < 2 * terrain.SPAWN_MARGIN + 4:
-        raise ValueError(f"world_size={config.world_size} is too small; accepted: >= {2 * terrain.SPAWN_MARGIN + 4}")
-    if config.world_height < 12:
-        raise ValueError(f"world_height={config.world_height} is too small; accepted: >= 12")
-    if config.pool_size < 1:
-        raise ValueError(f"pool_size={config.pool_size}; accepted: >= 1")
+    cli.check_fields(config, CONFIG_KEYS)  # types and ranges, before any array is built
     table, biomes = build_task_table(instructions, config.max_mobs)
     shape = (config.world_size, config.world_height, config.world_size)
     pools = terrain.biome_pools(config.seed, [BIOME[b] for b in biomes], shape, config.pool_size)
