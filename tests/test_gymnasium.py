@@ -50,6 +50,13 @@ def test_actions_outside_the_space_are_refused_with_the_action_and_the_space(wor
     env.reset(seed=0)
     obs, *_ = env.step(np.array([10, 1], np.int32))
     assert obs["prev_action"].tolist() == [10, 1]
+    # a 1-step budget (an array field of params: the same compiled step) ends the episode; no step past its end
+    env.params = env.params.replace(tasks=env.params.tasks.replace(max_steps=jnp.ones_like(env.params.tasks.max_steps)))
+    env.reset(seed=0)
+    *_, truncated, _ = env.step([0, 0])
+    assert truncated is True
+    with pytest.raises(RuntimeError, match=r"step\(\) after the episode ended \(terminated or truncated\)"):
+        env.step([0, 0])
     with pytest.raises(ValueError, match=r"render_mode='human'; accepted: None, 'rgb_array'"):
         VoxelGymEnv.from_world(*world, render_mode="human")
     with pytest.raises(ValueError, match=r"options=\{'level': 2\}; accepted: None or \{\}"):
