@@ -1,10 +1,14 @@
 """Evaluate a trained run: success rate and precision per instruction, mean and std over seeds.
 
     python -m copl_jax.evaluate run=runs/hunting-copl-focal env=hunting_unseen episodes=100
+    python -m copl_jax.evaluate run=experiments/results/multitask_hunting/runs/copl-pretrained-s0/policy.npz
 
-Arguments (``key=value``): run (the run directory), env (a task set; default: the one it trained on), episodes
-(per instruction and seed), greedy (true: the most probable action; default false: sample, as in training),
-world_seed (terrain pool; default the run's), out (file stem; default RUN/eval_ENV). Writes OUT.md and OUT.csv.
+Arguments (``key=value``): run (a run directory, or a policy file written by ``copl_jax.policy.export_policy``),
+env (a task set; default: the one it trained on), episodes (per instruction and seed), greedy (true: the most
+probable action; default false: sample, as in training), world_seed (terrain pool; default the run's), out (file
+stem; default RUN/eval_ENV, or POLICY_eval_ENV beside a policy file), progress. Writes OUT.md and OUT.csv.
+
+Each instruction's episodes run in rounds of up to 100 envs; a round ends when all its first episodes have.
 
 Precision follows the paper: for a kill task, kills of the target over kills of any animal; for an item task,
 successes over successes plus failures (a wrong item of the domain).
@@ -25,7 +29,10 @@ from copl_jax.world.cli import parse_key_values
 from copl_jax.world.env import single_instruction
 from copl_jax.world.tasks import TASKS
 
-DEFAULTS = {"run": "", "env": "", "episodes": "100", "greedy": "false", "world_seed": "", "out": ""}
+DEFAULTS = {"run": "", "env": "", "episodes": "100", "greedy": "false", "world_seed": "", "out": "",
+            "progress": "true"}
+# Envs per evaluation round: 100 episodes of an instruction in one round.
+MAX_EVAL_ENVS = 100
 
 
 def check_transfer(method: str, trained_env: str, eval_env: str) -> None:
@@ -40,8 +47,11 @@ def check_transfer(method: str, trained_env: str, eval_env: str) -> None:
 
 def outcome_program(trainer, num_envs: int, steps: int, greedy: bool):
     """A jitted (agent params, key, env params, grounder) -> the first episode of each of ``num_envs`` envs as
-    (success, kills, failure, length) int arrays. Env params and grounder are arguments, so every instruction of a
-    task set (same shapes) reuses one compiled program."""
+    (success, kills, failure, length, steps run) int arrays. Env params and grounder are arguments, so every
+    instruction of a task set (same shapes) reuses one compiled program.
+
+    The loop stops as soon as every env's first episode has ended (at most ``steps``); step ``t`` always uses the
+    ``t``-th of ``steps`` keys split up front, so stopping early changes no outcome."""
 
     def run(params, key, env_params, grounder):
         stepper = trainer.make_stepper(env_params, grounder)
@@ -49,35 +59,49 @@ def outcome_program(trainer, num_envs: int, steps: int, greedy: bool):
         k_reset, k_run = jax.random.split(key)
         carry = stepper.reset(k_reset, num_envs, stagger=False)
         zeros = jnp.zeros(num_envs, jnp.int32)
+        keys = jax.random.split(k_run, steps)
 
-        def body(state, k):
-            carry, finished, success, kills, failure, length = state
-            carry, _, stats, _, _ = stepper.step(params, carry, k, None)
+        def cond(state):
+            t, finished = state[0], state[2]
+            return (t < steps) & ~jnp.all(finished)
+
+        def body(state):
+            t, carry, finished, success, kills, failure, length = state
+            carry, _, stats, _, _ = stepper.step(params, carry, keys[t], None)
             live = ~finished
             success = success + (live & stats.done & stats.success)
             failure = failure + (live & stats.done & stats.failure)
             kills = kills + live * stats.kills
             length = length + live
-            return (carry, finished | stats.done, success, kills, failure, length), None
+            return t + 1, carry, finished | stats.done, success, kills, failure, length
 
-        init = (carry, jnp.zeros(num_envs, bool), zeros, zeros, zeros, zeros)
-        (_, _, success, kills, failure, length), _ = jax.lax.scan(body, init, jax.random.split(k_run, steps))
-        return success, kills, failure, length
+        init = (jnp.int32(0), carry, jnp.zeros(num_envs, bool), zeros, zeros, zeros, zeros)
+        t, _, _, success, kills, failure, length = jax.lax.while_loop(cond, body, init)
+        return success, kills, failure, length, t
 
     return jax.jit(run)
 
 
-def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False, world_seed: int | None = None):
-    """Per instruction: success and precision of every seed. Returns (rows, config)."""
+def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False, world_seed: int | None = None,
+             progress: bool = False):
+    """Per instruction: success and precision of every seed. ``run`` is a run directory (its newest checkpoint) or
+    a policy file (``copl_jax.policy.export_policy``). Returns (rows, config, update); each row also carries the
+    env steps run and the wall seconds spent on its instruction."""
+    import time
+
+    from tqdm import tqdm
+
+    from copl_jax.policy import load_agent
     from copl_jax.train.program import Trainer
     from copl_jax.train.rollout import make_grounder
-    from copl_jax.train.run import load_run
 
-    cfg, params, update = load_run(run)
+    if episodes < 1:
+        raise ValueError(f"episodes={episodes}; accepted: >= 1")
+    cfg, params, update = load_agent(run)
     env = env or cfg.env
     check_transfer(cfg.method, cfg.env, env)
     world = cfg.world if world_seed is None else dataclasses.replace(cfg.world, seed=world_seed)
-    num_envs = min(episodes, 50)
+    num_envs = min(episodes, MAX_EVAL_ENVS)
     rounds = -(-episodes // num_envs)
     eval_cfg = dataclasses.replace(cfg, env=env, world=world, seeds=1, ppo=dataclasses.replace(
         cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length), final_slots=1)
@@ -85,14 +109,20 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
     seeds = jax.tree.leaves(params)[0].shape[0]
     rows = []
     program = outcome_program(trainer, num_envs, max(i.max_steps for i in trainer.env.instructions), greedy)
+    bar = tqdm(total=len(trainer.env.instructions) * seeds * rounds, unit="round", disable=not progress,
+               desc=f"evaluate {env}", dynamic_ncols=True)
     for t, ins in enumerate(trainer.env.instructions):
         grounder = make_grounder(trainer.grounder.params, (ins,), trainer.grid, cfg.kernel_sigma,
                                  oracle=cfg.grounding == "oracle")
         env_params = single_instruction(trainer.env_params, t)
         for s in range(seeds):
+            t0 = time.time()
             seed_params = jax.tree.map(lambda x: jnp.asarray(x[s]), params)
-            outs = [program(seed_params, jax.random.PRNGKey(1000 * s + r), env_params, grounder)
-                    for r in range(rounds)]
+            outs = []
+            for r in range(rounds):
+                outs.append(jax.device_get(program(seed_params, jax.random.PRNGKey(1000 * s + r), env_params,
+                                                   grounder)))
+                bar.update(1)
             success, kills, failure, length = (np.concatenate([np.asarray(o[i]) for o in outs])[:episodes]
                                                for i in range(4))
             if ins.kill:
@@ -102,7 +132,10 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
                 precision = success.sum() / decided if decided else float("nan")
             rows.append({"instruction": ins.text, "seed": cfg.seed + s, "episodes": len(success),
                          "success": float(success.mean()), "precision": float(precision),
-                         "mean_length": float(length.mean())})
+                         "mean_length": float(length.mean()),
+                         "env_steps": int(sum(int(o[4]) for o in outs) * num_envs),
+                         "seconds": round(time.time() - t0, 1)})
+    bar.close()
     return rows, cfg, update
 
 
@@ -132,15 +165,17 @@ def summary_markdown(rows: list[dict], cfg, env: str, update: int, command: str)
 def main(argv: list[str]) -> None:
     args = parse_key_values(argv, DEFAULTS)
     if not args["run"]:
-        raise SystemExit("run=DIR is required (a directory made by python -m copl_jax.train)")
+        raise SystemExit("run=DIR is required (a directory made by python -m copl_jax.train, or a policy .npz)")
     try:
         rows, cfg, update = evaluate(args["run"], args["env"], int(args["episodes"]),
                                      args["greedy"].lower() in ("1", "true", "yes"),
-                                     int(args["world_seed"]) if args["world_seed"] else None)
+                                     int(args["world_seed"]) if args["world_seed"] else None,
+                                     progress=args["progress"].lower() in ("1", "true", "yes"))
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"error: {e}") from None
     env = args["env"] or cfg.env
-    out = Path(args["out"] or Path(args["run"]) / f"eval_{env}")
+    run = Path(args["run"])
+    out = Path(args["out"] or (run.parent / f"{run.stem}_eval_{env}" if run.is_file() else run / f"eval_{env}"))
     command = "python -m copl_jax.evaluate " + " ".join(argv)
     out.with_suffix(".md").write_text(summary_markdown(rows, cfg, env, update, command))
     with open(out.with_suffix(".csv"), "w", newline="") as f:
