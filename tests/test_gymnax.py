@@ -43,14 +43,14 @@ def test_spaces_contain_their_samples_and_describe_each_mode(world):
     keys = jax.random.split(jax.random.PRNGKey(0), 2000)
     action_space = env.action_space(params)
     assert isinstance(action_space, spaces.Discrete) and action_space.n == env.num_actions == 36
-    actions = jax.vmap(action_space.sample)(keys)
-    assert bool(jnp.all(jax.vmap(action_space.contains)(actions)))
+    actions = jax.jit(jax.vmap(action_space.sample))(keys)
+    assert bool(jnp.all(jax.jit(jax.vmap(action_space.contains))(actions)))
     assert set(np.asarray(actions).tolist()) == set(range(36))
     assert not bool(action_space.contains(36)) and not bool(action_space.contains(-1))
 
     obs_space = env.observation_space(params)
     assert obs_space.shape == (38,) and obs_space.dtype == jnp.float32
-    assert bool(jnp.all(jax.vmap(obs_space.contains)(jax.vmap(obs_space.sample)(keys))))
+    assert bool(jax.jit(lambda k: jnp.all(jax.vmap(obs_space.contains)(jax.vmap(obs_space.sample)(k))))(keys))
     assert np.asarray(obs_space.high)[VECTOR_SLICES["prev_action"]].tolist() == [11, 2]
     assert np.asarray(obs_space.high)[VECTOR_SLICES["voxels"]].tolist() == [NUM_BLOCKS - 1] * 27
     assert np.asarray(obs_space.low)[VECTOR_SLICES["compass"]].tolist() == [-1] * 4
@@ -66,7 +66,9 @@ def test_spaces_contain_their_samples_and_describe_each_mode(world):
         wrapped = VoxelGymnaxEnv(world[0], world[1].replace(render=render), observation="dict")
         space = wrapped.observation_space(wrapped.default_params)
         assert len(space.spaces) == keys_expected and ("rgb" in space.spaces) == render
-        assert bool(space.contains(space.sample(jax.random.PRNGKey(1))))
+    assert space.spaces["rgb"].shape == (40, 64, 3) and space.spaces["rgb"].dtype == jnp.uint8
+    fields = VoxelGymnaxEnv(*world, observation="dict").observation_space(params)
+    assert bool(jax.jit(lambda k: fields.contains(fields.sample(k)))(jax.random.PRNGKey(1)))
 
     pairs = VoxelGymnaxEnv(*world, actions="tuple")
     tuple_space = pairs.action_space(pairs.default_params)
