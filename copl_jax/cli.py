@@ -92,6 +92,7 @@ class Type:
     """What a key accepts. Subclasses implement ``parse`` (text -> value), ``check`` and ``describe``."""
 
     metavar = "VALUE"
+    textual = False  # whether its values are texts (then a text value is shown unquoted in an error)
 
     def parse(self, text: str) -> Any:
         raise NotImplementedError
@@ -203,6 +204,7 @@ class Bool(Type):
 
 class Str(Type):
     metavar = "TEXT"
+    textual = True
 
     def __init__(self, *, nonempty: bool = False):
         self.nonempty = nonempty
@@ -221,6 +223,7 @@ class Str(Type):
 
 class Choice(Type):
     metavar = "NAME"
+    textual = True
 
     def __init__(self, *choices: str):
         if not choices:
@@ -243,6 +246,7 @@ class Path(Type):
     """A filesystem path, kept as text. ``exists``: None (any path), "any", "file" or "dir"."""
 
     metavar = "PATH"
+    textual = True
 
     def __init__(self, *, exists: str | None = None, suffixes: Sequence[str] = (), what: str = "",
                  empty_ok: bool = False):
@@ -283,7 +287,7 @@ class Path(Type):
 class Optional(Type):
     def __init__(self, inner: Type):
         self.inner = inner
-        self.metavar = inner.metavar
+        self.metavar, self.textual = inner.metavar, inner.textual
 
     def parse(self, text: str) -> Any:
         return None if text.strip().lower() in _NULLS else self.inner.parse(text)
@@ -298,7 +302,7 @@ class Optional(Type):
 class List(Type):
     def __init__(self, item: Type, sep: str = ",", *, nonempty: bool = False):
         self.item, self.sep, self.nonempty = item, sep, nonempty
-        self.metavar = f"{item.metavar}{sep}..."
+        self.metavar, self.textual = f"{item.metavar}{sep}...", item.textual
 
     def parse(self, text: str) -> tuple:
         if not text.strip():
@@ -345,21 +349,23 @@ class Key:
     def required(self) -> bool:
         return self.default is _NO_DEFAULT
 
-    def refusal(self, value: Any, reason: str = "", prefix: str = "") -> UsageError:
+    def refusal(self, shown: str, reason: str = "", prefix: str = "") -> UsageError:
         said = f": {reason}" if reason else ""
-        return UsageError(f"{prefix}{self.name}={show(value)}{said}; accepted: {self.type.describe()}")
+        return UsageError(f"{prefix}{self.name}={shown}{said}; accepted: {self.type.describe()}")
 
     def parse(self, text: str) -> Any:
         try:
             return self.type.parse(text)
         except _Refused as e:
-            raise self.refusal(text, str(e)) from None
+            raise self.refusal(text if text.strip() == text and text else repr(text), str(e)) from None
 
     def check(self, value: Any, prefix: str = "") -> Any:
         try:
             return self.type.check(value)
         except _Refused as e:
-            raise self.refusal(value, str(e), prefix) from None
+            # a text where a number or flag belongs is quoted: world_size='64' is the text "64", not 64
+            quoted = isinstance(value, str) and not self.type.textual
+            raise self.refusal(repr(value) if quoted else show(value), str(e), prefix) from None
 
 
 class Args(dict):

@@ -37,7 +37,14 @@ def gaussian_kernel(height: int, width: int, sigma: tuple[float, float] | None =
 
 def focal_reward(confidence_map: chex.Array, kernel: chex.Array) -> chex.Array:
     """mean(confidence_map * kernel) over the last two axes: float[...]."""
-    chex.assert_equal_shape_suffix([confidence_map, kernel], 2)
+    # static shape and dtype checks: they run once at trace time and leave the computed numbers alone
+    for name, x in (("confidence_map", confidence_map), ("kernel", kernel)):
+        if not hasattr(x, "shape") or np.dtype(getattr(x, "dtype", object)).kind not in "biuf":
+            raise TypeError(f"focal_reward: {name} is {type(x).__name__} {getattr(x, 'dtype', '')}; accepted: a "
+                            f"JAX or NumPy array of floats (or ints, bools)")
+    if kernel.ndim != 2 or confidence_map.ndim < 2 or tuple(confidence_map.shape[-2:]) != tuple(kernel.shape):
+        raise ValueError(f"focal_reward: confidence_map {tuple(confidence_map.shape)} and kernel "
+                         f"{tuple(kernel.shape)} do not fit; accepted: a map [..., Hp, Wp] and a kernel [Hp, Wp]")
     return jnp.mean(confidence_map * kernel, axis=(-2, -1))
 
 

@@ -21,7 +21,7 @@ from copl_jax.world.tasks import TASKS
 COMMAND = cli.Command(
     "python -m copl_jax.show_agent", __doc__.splitlines()[0],
     cli.Key("run", cli.Path(exists="dir", what="made by python -m copl_jax.train"), help="the trained run"),
-    cli.Key("env", cli.Optional(cli.Choice(*TASKS)), None, "the task set to play; null: the run's own"),
+    cli.Key("env", cli.Optional(cli.Choice(*sorted(TASKS))), None, "the task set to play; null: the run's own"),
     cli.Key("instruction", cli.Int(ge=0), 0, "index of the instruction in the task set"),
     cli.Key("seed", cli.Int(ge=0), 0, "which of the run's trained seeds (0: the first)"),
     cli.Key("episode_seed", cli.Int(ge=0), 0, "the episode's random key"),

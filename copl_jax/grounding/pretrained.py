@@ -135,8 +135,24 @@ def read_manifest(directory: str | os.PathLike = ASSETS) -> dict[str, Any]:
 def load_pretrained(directory: str | os.PathLike = ASSETS) -> GroundingParams:
     """The shipped (or any saved) grounding weights; ``ChecksumError`` if the file and the manifest disagree."""
     directory = Path(directory)
-    manifest = read_manifest(directory)
+    accepted = (f"accepted: a directory with {WEIGHTS_FILE} and {MANIFEST_FILE} (python -m "
+                "copl_jax.grounding.pretrain export=DIR writes one)")
+    if not directory.is_dir():
+        raise FileNotFoundError(f"grounding weights {directory}: "
+                                f"{'not a directory' if directory.exists() else 'no such directory'}; {accepted}")
+    if not (directory / MANIFEST_FILE).is_file():
+        raise FileNotFoundError(f"grounding weights {directory}: no {MANIFEST_FILE} in it; {accepted}")
+    try:
+        manifest = read_manifest(directory)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{directory / MANIFEST_FILE} is not JSON ({e}); {accepted}") from None
+    missing = [k for k in ("weights", "sha256", "config") if k not in manifest]
+    if missing:
+        raise ValueError(f"{directory / MANIFEST_FILE} lacks {', '.join(missing)}; accepted: a manifest written by "
+                         "save_pretrained")
     weights = directory / manifest["weights"]
+    if not weights.is_file():
+        raise FileNotFoundError(f"{weights}, named by {directory / MANIFEST_FILE}, does not exist; {accepted}")
     digest = sha256(weights)
     if digest != manifest["sha256"]:
         raise ChecksumError(f"{weights} has sha256 {digest}, but {directory / MANIFEST_FILE} records "

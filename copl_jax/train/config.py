@@ -127,11 +127,11 @@ class RunConfig:
         _choice("reward", self.reward, REWARDS)
         _choice("grounding", self.grounding, GROUNDINGS)
         if self.method == "single" and len(TASKS[self.env]) > 1:
-            raise ValueError(f"method=single needs a single-task env, but env={self.env!r} has "
+            raise cli.UsageError(f"method=single needs a single-task env, but env={self.env!r} has "
                              f"{len(TASKS[self.env])} instructions; accepted: a single task "
                              f"({', '.join(n for n, t in TASKS.items() if len(t) == 1)}) or another method")
         if self.final_slots > self.ppo.num_envs:
-            raise ValueError(f"final_slots={self.final_slots}; accepted: 0 (auto) to num_envs={self.ppo.num_envs}")
+            raise cli.UsageError(f"final_slots={self.final_slots}; accepted: 0 (auto) to num_envs={self.ppo.num_envs}")
 
     @property
     def task_rep(self) -> str:

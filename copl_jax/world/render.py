@@ -1164,6 +1164,12 @@ def render_view(
 
 def render(state: WorldState, params: EnvParams) -> tuple[chex.Array, chex.Array]:
     """First-person view of the agent: (rgb uint8[H, W, 3], seg int32[H, W]) with H, W from ``params``."""
+    if not isinstance(state, WorldState) or not isinstance(params, EnvParams):
+        raise TypeError(f"render(state, params) takes a WorldState and an EnvParams; got {type(state).__name__} and "
+                        f"{type(params).__name__}")
+    if state.blocks.ndim != 3:  # static: checked once at trace time
+        raise ValueError(f"render draws one world: state.blocks [X, Y, Z], got shape {tuple(state.blocks.shape)}; "
+                         "accepted: one state (jax.vmap(render, in_axes=(0, None)) for a batch)")
     frame = render_view(
         state.blocks,
         state.mobs,
