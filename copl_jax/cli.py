@@ -16,7 +16,10 @@
         with cli.user_errors():         # an error raised by the work -> one line "error: ..." and exit 1
             plot(args.run, args.smooth, args["out"])
 
-A key without a default is required. ``Command.parse`` refuses, in one line on stderr and with exit status 2:
+``Command(prog, purpose, *keys, examples=(), notes="")``; ``Key(name, type, default, help)``, where a key
+without a default is required. ``parse`` returns ``Args``, a dict of every key's value that also reads as
+attributes. ``--help`` prints the usage line, the purpose, each key as ``name=METAVAR  what it accepts;
+default`` with its help below, then the notes and examples. ``Command.parse`` refuses, in one line on stderr and with exit status 2:
 an item that is not ``key=value``, an unknown key (listing the accepted ones), a key given twice, a missing
 required key, and a value its type does not accept (naming the key, the value and what is accepted).
 ``Command.parse_or_raise`` does the same but raises ``UsageError`` (a ``ValueError``), for tests and callers;
@@ -39,6 +42,9 @@ field, and ``describe``s what it accepts):
 first bad one), so a config class refuses bad values from Python as the command line does. ``from_dataclass(cls,
 types={...})`` builds the keys of a config dataclass (types from its defaults unless given, help from its fields'
 trailing comments); ``Command(prog, purpose, *from_dataclass(Cfg)).parse_into(Cfg, argv)`` gives a ``Cfg``.
+
+A script that still reads plain text values can use ``copl_jax.world.cli.parse_key_values(argv, defaults)``
+(every key a ``Str``); moving it to typed keys is swapping its ``DEFAULTS`` dict for ``Key``s.
 
 Errors: ``user_errors()`` turns any exception raised inside it into ``error: <message>`` and exit status 1; with
 ``COPL_JAX_DEBUG=1`` (or ``HYDRA_FULL_ERROR=1``) in the environment it re-raises, so the full traceback shows.

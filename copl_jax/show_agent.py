@@ -97,6 +97,7 @@ def compose(rgb, raw, reward_map, text: str, step: int, scale: int) -> Image.Ima
 
 def main(argv: list[str] | None = None) -> None:
     args = COMMAND.parse(argv)
+    print(f"loading {args.run}, compiling and playing one episode ...", flush=True)
     with cli.user_errors():
         rgb, raw, reward_map, text, success = agent_episode(args.run, args.env or "", args.instruction, args.seed,
                                                             args.episode_seed, args.greedy)
