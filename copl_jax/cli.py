@@ -22,8 +22,9 @@ attributes. ``--help`` prints the usage line, the purpose, each key as ``name=ME
 default`` with its help below, then the notes and examples. ``Command.parse`` refuses, in one line on stderr
 and with exit status 2: an item that is not ``key=value``, an unknown key (listing the accepted ones), a key
 given twice, a missing required key, and a value its type does not accept (naming the key, the value and what
-is accepted). ``Command.parse_or_raise`` does the same but raises ``UsageError`` (a ``ValueError``), for tests and callers;
-``Command.refuse(message)`` exits the same way for a check across keys ("names= has 2 names for 3 runs").
+is accepted). ``Command.parse_or_raise`` does the same but raises ``UsageError`` (a ``ValueError``), for tests
+and callers; ``Command.refuse(message)`` exits the same way for a check across keys ("names= has 2 names for
+3 runs").
 
 Types (each ``parse``s command-line text, ``check``s an already-typed value, e.g. from Hydra or a dataclass
 field, and ``describe``s what it accepts):
