@@ -25,12 +25,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from copl_jax.world.cli import parse_key_values
+from copl_jax import cli
 from copl_jax.world.env import single_instruction
 from copl_jax.world.tasks import TASKS
 
-DEFAULTS = {"run": "", "env": "", "episodes": "100", "greedy": "false", "world_seed": "", "out": "",
-            "progress": "true"}
+COMMAND = cli.Command(
+    "python -m copl_jax.evaluate", __doc__.splitlines()[0],
+    cli.Key("run", cli.Path(exists="any", what="made by python -m copl_jax.train, or a policy .npz"),
+            help="a run directory (its newest checkpoint) or a policy file (copl_jax.policy.export_policy)"),
+    cli.Key("env", cli.Optional(cli.Choice(*TASKS)), None, "the task set to evaluate on; null: the run's own"),
+    cli.Key("episodes", cli.Int(ge=1), 100, "episodes per instruction and seed"),
+    cli.Key("greedy", cli.Bool(), False, "the most probable action instead of a sample (training samples)"),
+    cli.Key("world_seed", cli.Optional(cli.Int(ge=0)), None, "the terrain pool's seed; null: the run's"),
+    cli.Key("out", cli.Optional(cli.Path()), None,
+            "file stem of OUT.md and OUT.csv; null: RUN/eval_ENV, or POLICY_eval_ENV beside a policy file"),
+    cli.Key("progress", cli.Bool(), True, "a progress bar over evaluation rounds"),
+    examples=("python -m copl_jax.evaluate run=runs/hunting-copl-focal env=hunting_unseen episodes=100",),
+)
 # Envs per evaluation round: 100 episodes of an instruction in one round.
 MAX_EVAL_ENVS = 100
 
@@ -162,28 +173,22 @@ def summary_markdown(rows: list[dict], cfg, env: str, update: int, command: str)
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str]) -> None:
-    args = parse_key_values(argv, DEFAULTS)
-    if not args["run"]:
-        raise SystemExit("run=DIR is required (a directory made by python -m copl_jax.train, or a policy .npz)")
-    try:
-        rows, cfg, update = evaluate(args["run"], args["env"], int(args["episodes"]),
-                                     args["greedy"].lower() in ("1", "true", "yes"),
-                                     int(args["world_seed"]) if args["world_seed"] else None,
-                                     progress=args["progress"].lower() in ("1", "true", "yes"))
-    except (ValueError, FileNotFoundError) as e:
-        raise SystemExit(f"error: {e}") from None
-    env = args["env"] or cfg.env
-    run = Path(args["run"])
-    out = Path(args["out"] or (run.parent / f"{run.stem}_eval_{env}" if run.is_file() else run / f"eval_{env}"))
-    command = "python -m copl_jax.evaluate " + " ".join(argv)
-    out.with_suffix(".md").write_text(summary_markdown(rows, cfg, env, update, command))
-    with open(out.with_suffix(".csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        w.writerows(rows)
+def main(argv: list[str] | None = None) -> None:
+    args = COMMAND.parse(argv)
+    with cli.user_errors():
+        rows, cfg, update = evaluate(args.run, args.env or "", args.episodes, args.greedy, args.world_seed,
+                                     progress=args.progress)
+        env = args.env or cfg.env
+        run = Path(args.run)
+        out = Path(args.out or (run.parent / f"{run.stem}_eval_{env}" if run.is_file() else run / f"eval_{env}"))
+        command = "python -m copl_jax.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+        out.with_suffix(".md").write_text(summary_markdown(rows, cfg, env, update, command))
+        with open(out.with_suffix(".csv"), "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+            w.writeheader()
+            w.writerows(rows)
     print(out.with_suffix(".md").read_text())
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

@@ -20,7 +20,8 @@ from copl_jax.world.tasks import TASKS
 
 COMMAND = cli.Command(
     "python -m copl_jax.show_agent", __doc__.splitlines()[0],
-    cli.Key("run", cli.Path(exists="dir", what="made by python -m copl_jax.train"), help="the trained run"),
+    cli.Key("run", cli.Path(exists="any", what="made by python -m copl_jax.train, or a policy .npz"),
+            help="the trained run: its directory or an exported policy file"),
     cli.Key("env", cli.Optional(cli.Choice(*sorted(TASKS))), None, "the task set to play; null: the run's own"),
     cli.Key("instruction", cli.Int(ge=0), 0, "index of the instruction in the task set"),
     cli.Key("seed", cli.Int(ge=0), 0, "which of the run's trained seeds (0: the first)"),
@@ -45,9 +46,9 @@ def agent_episode(run: str, env: str, instruction: int, seed_index: int, episode
     from copl_jax.evaluate import check_transfer
     from copl_jax.train.program import Trainer
     from copl_jax.train.rollout import ground, make_grounder
-    from copl_jax.train.run import load_run
+    from copl_jax.policy import load_agent
 
-    cfg, params, _ = load_run(run)
+    cfg, params, _ = load_agent(run)
     env = env or cfg.env
     check_transfer(cfg.method, cfg.env, env)
     if not 0 <= seed_index < cfg.seeds:
@@ -102,7 +103,9 @@ def main(argv: list[str] | None = None) -> None:
         rgb, raw, reward_map, text, success = agent_episode(args.run, args.env or "", args.instruction, args.seed,
                                                             args.episode_seed, args.greedy)
         env = args.env or "trained"
-        out = args.out or str(Path(args.run) / f"agent_{env}_{args.instruction}.gif")
+        run = Path(args.run)
+        out = args.out or str(run.parent / f"{run.stem}_agent_{env}_{args.instruction}.gif" if run.is_file()
+                              else run / f"agent_{env}_{args.instruction}.gif")
         images = [compose(rgb[t], raw[t], reward_map[t], text, t, args.scale) for t in range(len(rgb))]
         images[0].save(out, save_all=True, append_images=images[1:], duration=80, loop=0)
     print(f"wrote {out}: {len(images)} frames of '{text}' ({'success' if success else 'no success'})")

@@ -18,8 +18,9 @@ One-Hot, whose task index has no entry for them). Its policy (agent parameters, 
 evaluation runs on that file, so re-evaluating the committed file reproduces the table.
 
 Methods (cells): copl, lcrl_t, lcrl_i, onehot (the paper's four, all with the focal reward), copl_oracle (COPL on
-ground-truth confidence maps: what the learned grounding costs) and copl_stage1 (COPL on the grounding model's
-first pretraining stage, a weaker model: ``experiments/assets/grounding_stage1/``).
+ground-truth confidence maps: what the learned grounding costs) and copl_early (COPL on an early, much weaker
+grounding model, sha256 d0e4e5aa: ``experiments/assets/grounding_early/``, whose ``evaluation.md`` gives its
+detection on today's world: 68% / 65% of RL-seen / unseen objects against the shipped model's 87% / 97%).
 
 Output in ``results_dir`` (default ``experiments/results/multitask_<domain>/``): ``table.md`` (mean +- std over
 seeds, n in every cell, the paper's figures beside), ``results.csv`` (long form: one row per run and instruction),
@@ -40,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from copl_jax.world.cli import parse_key_values
+from copl_jax import cli
 
 ROOT = Path(__file__).resolve().parent.parent  # runs start here: grounding.path values are relative to it
 
@@ -52,14 +53,29 @@ CELLS = {
     "lcrl_i": ("lcrl_i", "pretrained", None, "pretrained"),
     "onehot": ("onehot", "pretrained", None, "pretrained"),
     "copl_oracle": ("copl", "oracle", None, "oracle"),
-    "copl_stage1": ("copl", "pretrained", "experiments/assets/grounding_stage1", "stage1"),
+    "copl_early": ("copl", "pretrained", "experiments/assets/grounding_early", "early"),
 }
 LABELS = {"copl": "COPL", "lcrl_t": "LCRL[t]", "lcrl_i": "LCRL[i]", "onehot": "One-Hot",
-          "copl_oracle": "COPL, oracle maps", "copl_stage1": "COPL, stage-1 grounding"}
-DEFAULTS = {"domain": "hunting", "methods": ",".join(CELLS), "seeds": "2", "total_steps": "", "max_minutes": "",
-            "runs_dir": "", "results_dir": "", "episodes": "100", "eval_world_seed": "4321", "stage": "all",
-            "eval_minutes": "20", "dry_run": "false"}
+          "copl_oracle": "COPL, oracle maps", "copl_early": "COPL, early grounding"}
 STAGES = ("all", "train", "eval", "table")
+COMMAND = cli.Command(
+    "python experiments/multitask.py", __doc__.splitlines()[0],
+    cli.Key("domain", cli.Choice(*DOMAINS), "hunting", "hunting (Table 3) or harvest (Table 4)"),
+    cli.Key("methods", cli.List(cli.Choice(*CELLS), nonempty=True), tuple(CELLS), "the cells, in training order"),
+    cli.Key("seeds", cli.Str(nonempty=True), "2", "a count (2: seeds 0 and 1) or a list of seeds (0,2)"),
+    cli.Key("total_steps", cli.Optional(cli.Int(ge=1)), None, "env steps per run; null: the paper's budget"),
+    cli.Key("max_minutes", cli.Optional(cli.Float(gt=0)), None, "a bound on this invocation (runs stop cleanly)"),
+    cli.Key("runs_dir", cli.Optional(cli.Path()), None, "where the runs live; null: ~/copl_runs/multitask_DOMAIN"),
+    cli.Key("results_dir", cli.Optional(cli.Path()), None,
+            "where the tables go; null: experiments/results/multitask_DOMAIN"),
+    cli.Key("episodes", cli.Int(ge=1), 100, "evaluation episodes per instruction"),
+    cli.Key("eval_world_seed", cli.Int(ge=1), 4321, "the evaluation's terrain pool (training uses 0)"),
+    cli.Key("eval_minutes", cli.Float(ge=0), 20.0, "start an evaluation only with this many minutes left"),
+    cli.Key("stage", cli.Choice(*STAGES), "all", "train, eval, table (only rebuild it) or all"),
+    cli.Key("dry_run", cli.Bool(), False, "print the commands, run nothing"),
+    examples=("python experiments/multitask.py domain=hunting",
+              "python experiments/multitask.py domain=harvest methods=copl,lcrl_t seeds=0,1 max_minutes=150"),
+)
 CSV_COLUMNS = ["table", "domain", "task", "method", "reward", "grounding", "seed", "instruction", "split", "episodes",
                "success", "precision", "env_steps", "hours"]
 
@@ -153,26 +169,21 @@ class Cell:
         return self.dir / f"eval_{split}.csv"
 
 
-def plan(args: dict) -> list[Cell]:
-    domain = args["domain"]
-    if domain not in DOMAINS:
-        raise SystemExit(f"error: domain={domain!r}; accepted: {', '.join(DOMAINS)}")
-    methods = [m for m in args["methods"].split(",") if m]
-    bad = [m for m in methods if m not in CELLS]
-    if bad or not methods:
-        raise SystemExit(f"error: methods={args['methods']!r}; accepted: a comma list of {', '.join(CELLS)}")
-    seeds_arg = args["seeds"]
+def parse_seeds(text: str) -> list[int]:
+    """``2`` -> [0, 1]; ``0,2`` -> [0, 2]."""
     try:
-        seeds = ([int(s) for s in seeds_arg.split(",")] if "," in seeds_arg else list(range(int(seeds_arg))))
+        seeds = [int(s) for s in text.split(",")] if "," in text else list(range(int(text)))
     except ValueError:
-        raise SystemExit(f"error: seeds={seeds_arg!r}; accepted: a count (2: seeds 0 and 1) or a list (0,2)") from None
-    if not seeds or min(seeds) < 0:
-        raise SystemExit(f"error: seeds={seeds_arg!r}; accepted: a count >= 1 or a list of seeds >= 0")
-    total = int(args["total_steps"]) if args["total_steps"] else None
-    if total is not None and total <= 0:
-        raise SystemExit(f"error: total_steps={total}; accepted: > 0 (or empty: the paper's budget)")
-    runs_dir = Path(args["runs_dir"] or Path.home() / "copl_runs" / f"multitask_{domain}").expanduser()
-    return [Cell(m, s, domain, runs_dir, total) for s in seeds for m in methods]
+        seeds = []
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        COMMAND.refuse(f"seeds={text}; accepted: a count >= 1 (2: seeds 0 and 1) or a list of distinct seeds >= 0")
+    return seeds
+
+
+def plan(args) -> list[Cell]:
+    domain = args.domain
+    runs_dir = Path(args.runs_dir or Path.home() / "copl_runs" / f"multitask_{domain}").expanduser()
+    return [Cell(m, s, domain, runs_dir, args.total_steps) for s in parse_seeds(args.seeds) for m in args.methods]
 
 
 # --------------------------------------------------------------------------------------------- train and evaluate
@@ -206,9 +217,9 @@ def evaluate_cell(cell: Cell, episodes: int, world_seed: int, dry_run: bool) -> 
     for split, env in cell.splits():
         if cell.eval_file(split).exists():
             continue
-        out = cell.dir / f"eval_{split}"
+        out, tmp = cell.dir / f"eval_{split}", cell.dir / f"partial_eval_{split}"
         cmd = _python() + ["-m", "copl_jax.evaluate", f"run={policy}", f"env={env}", f"episodes={episodes}",
-                           f"world_seed={world_seed}", f"out={out}.tmp", "progress=false"]
+                           f"world_seed={world_seed}", f"out={tmp}", "progress=false"]
         print(f"[eval] {cell.key} {split}: {' '.join(cmd[1:])}", flush=True)
         if dry_run:
             continue
@@ -219,9 +230,9 @@ def evaluate_cell(cell: Cell, episodes: int, world_seed: int, dry_run: bool) -> 
             raise SystemExit(f"error: evaluating {cell.key} on {env} exited with {rc}; see {cell.dir / 'eval.log'}")
         (cell.dir / f"eval_{split}.json").write_text(json.dumps(
             {"env": env, "episodes": episodes, "world_seed": world_seed, "wall_s": round(time.time() - t0, 1),
-             "command": " ".join(["python"] + cmd[1:]).replace(f"{out}.tmp", str(out))}, indent=2) + "\n")
-        os.replace(f"{out}.tmp.md", f"{out}.md")
-        os.replace(f"{out}.tmp.csv", cell.eval_file(split))  # last: its presence marks the split as done
+             "command": " ".join(["python"] + cmd[1:]).replace(str(tmp), str(out))}, indent=2) + "\n")
+        os.replace(f"{tmp}.md", f"{out}.md")
+        os.replace(f"{tmp}.csv", cell.eval_file(split))  # last: its presence marks the split as done
 
 
 # ---------------------------------------------------------------------------------------------------- the table
@@ -410,44 +421,43 @@ def write_results(cells: list[Cell], results_dir: Path, domain: str, command: st
 
 
 # ----------------------------------------------------------------------------------------------------------- main
-def main(argv: list[str]) -> None:
-    args = parse_key_values(argv, DEFAULTS)
-    if args["stage"] not in STAGES:
-        raise SystemExit(f"error: stage={args['stage']!r}; accepted: {', '.join(STAGES)}")
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    args = COMMAND.parse(argv)
     cells = plan(args)
-    domain, dry_run = args["domain"], args["dry_run"].lower() in ("1", "true", "yes")
-    deadline = time.time() + 60 * float(args["max_minutes"]) if args["max_minutes"] else None
-    eval_minutes = float(args["eval_minutes"])
-    results_dir = Path(args["results_dir"] or ROOT / "experiments" / "results" / f"multitask_{domain}")
+    domain, stage = args.domain, args.stage
+    deadline = time.time() + 60 * args.max_minutes if args.max_minutes else None
+    results_dir = Path(args.results_dir or ROOT / "experiments" / "results" / f"multitask_{domain}")
     minutes_left = (lambda: None if deadline is None else (deadline - time.time()) / 60)  # noqa: E731
     out_of_time = False
-    if args["stage"] in ("all", "train", "eval"):
+    if stage in ("all", "train", "eval"):
         for cell in cells:
             left = minutes_left()
             if left is not None and left <= 1:
                 out_of_time = True
                 break
-            if args["stage"] in ("all", "train") and not cell.finished():
-                if not train_cell(cell, left, dry_run):
-                    out_of_time = not dry_run
+            if stage in ("all", "train") and not cell.finished():
+                if not train_cell(cell, left, args.dry_run):
+                    out_of_time = not args.dry_run
                     if out_of_time:
                         break
                     continue
-            if args["stage"] in ("all", "eval") and cell.finished() and not cell.evaluated():
+            if stage in ("all", "eval") and cell.finished() and not cell.evaluated():
                 left = minutes_left()
-                if left is not None and left < eval_minutes:
-                    print(f"[eval] {cell.key}: {left:.0f} min left, under eval_minutes={eval_minutes:g}; next time")
+                if left is not None and left < args.eval_minutes:
+                    print(f"[eval] {cell.key}: {left:.0f} min left, under eval_minutes={args.eval_minutes:g}; "
+                          "next time")
                     out_of_time = True
                     break
-                evaluate_cell(cell, int(args["episodes"]), int(args["eval_world_seed"]), dry_run)
-    if dry_run:
+                evaluate_cell(cell, args.episodes, args.eval_world_seed, args.dry_run)
+    if args.dry_run:
         return
-    command = "python experiments/multitask.py " + " ".join(a for a in argv if not a.startswith(("max_minutes=",
-                                                                                                   "stage=")))
+    command = "python experiments/multitask.py " + " ".join(a for a in argv if not a.startswith(
+        ("max_minutes=", "stage=", "eval_minutes=")))
     write_results(cells, results_dir, domain, command.strip())
     if out_of_time:
         print("stopped by max_minutes; run the same command again to go on")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()
