@@ -27,7 +27,8 @@ from copl_jax.agent.network import ActorCritic, AgentInput
 from copl_jax.agent.ppo import Transition
 from copl_jax.grounding import clip
 from copl_jax.grounding.confidence import DENOISE_TAU, denoise, oracle_confidence_map
-from copl_jax.grounding.data import CLIP_FRAMES, instruction_captions, long_instruction
+from copl_jax.grounding.captions import instruction_captions, long_instruction
+from copl_jax.grounding.clips import CLIP_FRAMES
 from copl_jax.grounding.prompts import template_tokens
 from copl_jax.grounding.targets import extract_target, target_class_ids
 from copl_jax.grounding.tokenizer import tokenize
