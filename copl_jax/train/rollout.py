@@ -32,17 +32,13 @@ from copl_jax.grounding.clips import CLIP_FRAMES
 from copl_jax.grounding.prompts import template_tokens
 from copl_jax.grounding.targets import extract_target, target_class_ids
 from copl_jax.grounding.tokenizer import tokenize
+from copl_jax.pytree import tree_select
 from copl_jax.world.env import VoxelWorld
 from copl_jax.world.render import render
 from copl_jax.world.state import EnvParams, Observation, WorldState
 from copl_jax.world.tasks import TASKS
 
 NUM_CLIP_PROMPTS = 32  # the task prompt and 31 negatives, as MineCLIP's reward
-
-
-def _tree_select(pred, on_true, on_false):
-    return jax.tree.map(lambda a, b: jnp.where(pred.reshape(pred.shape + (1,) * (a.ndim - pred.ndim)), a, b),
-                        on_true, on_false)
 
 
 def _gather(tree, idx):
@@ -320,9 +316,8 @@ class Stepper:
         obs_step, state_step, env_reward, terminated, truncated, info = jax.vmap(
             self.env.step_env, in_axes=(0, 0, 0, None))(k_env, carry.env_state, action, self.lean)
         done = terminated | truncated
-        state_reset = jax.vmap(self.env.reset_state, in_axes=(0, None))(k_reset, self.lean)
-        state_next = _tree_select(done, state_reset, state_step)
-        obs_next = _tree_select(done, self.observe(state_reset), obs_step)
+        state_next = jax.vmap(self.env.auto_reset, in_axes=(0, 0, 0, None))(k_reset, done, state_step, self.lean)
+        obs_next = self.observe(state_next)
         # Final frames of the episodes that just ended (at most final_slots of them this step) are rendered and
         # grounded in the same batch as the next frames: one renderer and one ViT call per step.
         idx = jnp.argsort(~done, stable=True)[:self.final_slots]
@@ -335,8 +330,8 @@ class Stepper:
         _, _, final_value_k = self.net.apply(agent_params, hidden[idx], final_inputs, jnp.zeros_like(slot_done))
         has_final = jnp.zeros(b, bool).at[idx].set(slot_done)
         final_value = jnp.zeros(b, jnp.float32).at[idx].set(final_value_k)
-        reward_view = _tree_select(has_final, jax.tree.map(lambda n, f: n.at[idx].set(f), next_view, final_view),
-                                   next_view)
+        reward_view = tree_select(has_final, jax.tree.map(lambda n, f: n.at[idx].set(f), next_view, final_view),
+                                  next_view)
 
         # Intrinsic reward on o_{t+1} (the final frame when the episode ended).
         window_next, moments = carry.reward.window, None
@@ -349,7 +344,7 @@ class Stepper:
             video = clip.encode_video(self.g.params, window)
             intrinsic = jax.vmap(rewards.clip_reward, in_axes=(0, 0, None))(
                 video, self.g.prompts[state_step.task_id], self.g.words.logit_scale)
-            window_next = _tree_select(done, self.window_start(next_view.image_emb), window)
+            window_next = tree_select(done, self.window_start(next_view.image_emb), window)
             coef = self.clip_coef
         elif self.reward == "ndclip":
             prediction = self.novelty_net.apply(novelty.params, reward_view.pooled)

@@ -6,13 +6,13 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import chex
 import jax
 import jax.numpy as jnp
 
 from copl_jax import cli
+from copl_jax.pytree import tree_select
 from copl_jax.world import physics, terrain
 from copl_jax.world.blocks import BIOME, NUM_ITEMS
 from copl_jax.world.draws import integers, scaled, uniforms
@@ -27,10 +27,6 @@ from copl_jax.world.tasks import Instruction, build_task_table, check_task_name
 AGENT_HEALTH = 20.0
 MOB_SPAWN_MIN_RANGE = 2.0
 MOB_SPAWN_TRIES = 8
-
-
-def _tree_select(pred: chex.Array, on_true: Any, on_false: Any) -> Any:
-    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
 
 
 class VoxelWorld:
@@ -141,10 +137,14 @@ class VoxelWorld:
         k_step, k_reset = jax.random.split(key)
         obs_step, state_step, reward, terminated, truncated, info = self.step_env(
             k_step, state, action, params.replace(render=params.render and final_rgb))
-        done = terminated | truncated
-        state = _tree_select(done, self.reset_state(k_reset, params), state_step)
+        state = self.auto_reset(k_reset, terminated | truncated, state_step, params)
         info = dict(info, final_observation=obs_step)
         return self.observe(state, params), state, reward, terminated, truncated, info
+
+    def auto_reset(self, key: chex.PRNGKey, done: chex.Array, state: WorldState, params: EnvParams) -> WorldState:
+        """``state`` if its episode goes on, else a fresh episode (``reset_state(key)``): what ``step`` does after
+        ``step_env``, and the trainer's stepper too (vmapped, before it renders the frames)."""
+        return tree_select(done, self.reset_state(key, params), state)
 
     def step_env(self, key: chex.PRNGKey, state: WorldState, action: chex.Array, params: EnvParams):
         """One tick without auto-reset."""
