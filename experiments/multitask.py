@@ -366,10 +366,12 @@ def markdown_table(rows: list[dict], domain: str, cells_all: list[Cell], command
 
 def learning_curves(cells: list[Cell], results_dir: Path, domain: str, window: int = 20) -> Path | None:
     """Training success per instruction against env steps: per seed a trailing mean over ``window`` updates, then
-    the mean over seeds (shaded: min to max)."""
+    the mean over seeds (shaded: min to max). Cells still training are drawn dashed, over the steps they have."""
+    cells = [c for c in cells if (c.dir / "metrics.csv").exists()]
     if not cells:
         return None
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -378,11 +380,11 @@ def learning_curves(cells: list[Cell], results_dir: Path, domain: str, window: i
 
     instructions = [i.text for i in TASKS[DOMAINS[domain][0]]]
     fig, axes = plt.subplots(1, len(instructions), figsize=(4 * len(instructions), 3.3), sharey=True)
-    by_name: dict[str, list[Cell]] = {}
+    by_name: dict[tuple[str, bool], list[Cell]] = {}
     for c in cells:
-        by_name.setdefault(c.name, []).append(c)
+        by_name.setdefault((c.name, c.finished()), []).append(c)
     for ax, ins in zip(axes, instructions):
-        for name, group in by_name.items():
+        for (name, finished), group in by_name.items():
             curves = []
             for c in group:
                 rows = _read_csv(c.dir / "metrics.csv")
@@ -394,11 +396,13 @@ def learning_curves(cells: list[Cell], results_dir: Path, domain: str, window: i
                 curves.append((x, smooth))
             n = min(len(x) for x, _ in curves)
             x, ys = curves[0][0][:n], np.stack([s[:n] for _, s in curves])
-            line, = ax.plot(x, 100 * np.nanmean(ys, 0), label=f"{LABELS[name]} (n={len(group)})", lw=1.3)
+            label = f"{LABELS[name]} (n={len(group)}{'' if finished else ', training'})"
+            line, = ax.plot(x, 100 * np.nanmean(ys, 0), "-" if finished else "--", label=label, lw=1.3)
             if len(group) > 1:
                 ax.fill_between(x, 100 * np.nanmin(ys, 0), 100 * np.nanmax(ys, 0), color=line.get_color(), alpha=0.15)
         ax.set_title(ins)
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1e6:g}M"))
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"training success (%), mean of {window} updates")
     axes[-1].legend(fontsize=7, loc="upper left")
@@ -416,7 +420,7 @@ def write_results(cells: list[Cell], results_dir: Path, domain: str, command: st
         w.writeheader()
         w.writerows(rows)
     (results_dir / "table.md").write_text(markdown_table(rows, domain, cells, command))
-    learning_curves(done, results_dir, domain)
+    learning_curves(cells, results_dir, domain)
     print((results_dir / "table.md").read_text())
 
 
