@@ -202,6 +202,76 @@ def test_evaluate_plot_and_transfer_checks(tiny_trainer, tmp_path):
         check_transfer("copl", "hunting", "nowhere")
 
 
+def test_evaluation_stops_when_every_episode_has_ended_and_changes_no_outcome(tiny_trainer):
+    from copl_jax.evaluate import outcome_program
+
+    trainer, envs, limit, steps = tiny_trainer, 3, 12, 40
+    params = jax.tree.map(lambda x: x[0], trainer.init_seeds().params)
+    env_params = trainer.env_params.replace(tasks=trainer.env_params.tasks.replace(
+        max_steps=jnp.full_like(trainer.env_params.tasks.max_steps, limit)))
+    key = jax.random.PRNGKey(5)
+    success, kills, failure, length, ran = outcome_program(trainer, envs, steps, False)(
+        params, key, env_params, trainer.grounder)
+
+    @jax.jit
+    def reference(params, key):  # every one of the ``steps`` steps, as a scan
+        stepper = trainer.make_stepper(env_params, trainer.grounder)
+        k_reset, k_run = jax.random.split(key)
+        carry = stepper.reset(k_reset, envs, stagger=False)
+
+        def body(state, k):
+            carry, finished, length = state
+            carry, _, stats, _, _ = stepper.step(params, carry, k, None)
+            return (carry, finished | stats.done, length + ~finished), (stats.done & ~finished, stats.success)
+
+        (_, finished, length), (ends, wins) = jax.lax.scan(
+            body, (carry, jnp.zeros(envs, bool), jnp.zeros(envs, jnp.int32)), jax.random.split(k_run, steps))
+        return finished, length, (ends & wins).sum(0)
+
+    finished, ref_length, ref_success = reference(params, key)
+    assert bool(finished.all()) and int(ran) == int(ref_length.max()) <= limit  # stopped at the last episode's end
+    np.testing.assert_array_equal(length, ref_length)
+    np.testing.assert_array_equal(success, ref_success)
+    assert (failure <= 1).all() and (kills >= 0).all()
+
+
+def test_exported_policy_evaluates_as_its_run(tiny_trainer, tmp_path):
+    from copl_jax.evaluate import evaluate
+    from copl_jax.grounding.pretrained import save_pretrained
+    from copl_jax.policy import export_policy, load_agent, load_policy
+    from copl_jax.train.run import load_run
+
+    weights = tmp_path / "grounding"
+    save_pretrained(tiny_trainer.grounder.params, weights, {"note": "tiny random weights for tests"})
+    run = tmp_path / "run"
+    train(dataclasses.replace(tiny_trainer.cfg, out_dir=str(run), total_steps=40, grounding_path=str(weights)),
+          trainer=tiny_trainer)
+    _, params, update = load_run(run)
+    full = export_policy(run, tmp_path / "p32.npz", dtype="float32")
+    half = export_policy(run, tmp_path / "p16.npz")
+    assert full["update"] == half["update"] == update == 1 and full["env_steps"] == 40
+    assert half["bytes"] < full["bytes"] and half["parameters"] == full["parameters"] > 1000
+    cfg32, p32, _ = load_policy(tmp_path / "p32.npz", expected_sha256=full["sha256"])
+    _, p16, _ = load_agent(tmp_path / "p16.npz")
+    assert cfg32 == load_run(run)[0]
+    for a, b, c in zip(jax.tree.leaves(params), jax.tree.leaves(p32), jax.tree.leaves(p16)):
+        np.testing.assert_array_equal(a, b)
+        assert c.dtype == np.float32
+        np.testing.assert_allclose(c, a, rtol=1e-3, atol=1e-4)
+    with pytest.raises(ValueError, match="does not match the expected"):
+        load_policy(tmp_path / "p32.npz", expected_sha256="0" * 64)
+    with pytest.raises(ValueError, match="dtype='int8'"):
+        export_policy(run, tmp_path / "p8.npz", dtype="int8")
+    with pytest.raises(ValueError, match="not a policy file"):
+        load_policy(weights / "grounding.npz")
+
+    from_run, _, _ = evaluate(str(run), episodes=3)
+    from_file, _, _ = evaluate(str(tmp_path / "p32.npz"), episodes=3)
+    keep = ("instruction", "episodes", "success", "precision", "mean_length", "env_steps")
+    same = lambda rows: [{k: None if r[k] != r[k] else r[k] for k in keep} for r in rows]  # noqa: E731 (nan: None)
+    assert same(from_file) == same(from_run)
+
+
 def test_chunked_grounding_forward_equals_one_batch(tiny_trainer):
     from copl_jax.grounding.clip import encode_frames
     from copl_jax.train.rollout import encode_frames_chunked
