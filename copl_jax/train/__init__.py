@@ -6,8 +6,18 @@
     runner, metrics = trainer.chunk(runner)
 """
 
-from copl_jax.train.config import RunConfig, compose, run_config
-from copl_jax.train.program import RunnerState, Trainer
+# Loaded on first use, not on import: ``python -m copl_jax.train`` imports this package before its __main__, which
+# must join the other hosts (jax.distributed) before the world's tables are put on a device.
+_LAZY = {"RunConfig": "config", "compose": "config", "run_config": "config", "RunnerState": "program",
+         "Trainer": "program"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"copl_jax.train.{_LAZY[name]}"), name)
+    raise AttributeError(f"module 'copl_jax.train' has no attribute {name!r}")
 
 
 # benchmarks/bench_stages.py hook (d)

@@ -33,9 +33,15 @@ def hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     from copl_jax import cli
-    from copl_jax.train.config import run_config, train_help
+    from copl_jax.distributed import initialize_distributed
 
     argv = sys.argv[1:]
+    if not any(a in ("-h", "--help") for a in argv):
+        # several hosts (JAX_COORDINATOR_ADDRESS, ...): joined before the imports below put arrays on a device
+        with cli.user_errors():
+            initialize_distributed()
+    from copl_jax.train.config import run_config, train_help
+
     if any(a in ("-h", "--help") for a in argv):
         print(train_help())
         return
