@@ -92,15 +92,6 @@ class Layout:
         return state_cls(**{f.name: self.per_env if f.name == "env" else self.per_seed
                             for f in dataclasses.fields(state_cls)})
 
-    def check(self, runner) -> None:
-        """Every env-carry leaf has the env axis second and every leaf the seed axis first, so the prefix fits."""
-        seeds, envs = self.mesh.shape["seeds"], self.mesh.shape["envs"]
-        for path, x in jax.tree_util.tree_leaves_with_path(runner):
-            on_env = getattr(path[0], "name", None) == "env"
-            if x.ndim < 1 + on_env or x.shape[0] % seeds or (on_env and x.shape[1] % envs):
-                raise ShardingError(f"runner leaf {jax.tree_util.keystr(path)} of shape {x.shape} cannot be split "
-                                    f"over a {seeds} x {envs} (seeds x envs) mesh")
-
 
 def jit_programs(chunk_fn: Callable, init_fn: Callable, layout: Layout, state_cls, init_compiler_options=None):
     """``chunk_fn`` (runner -> (runner, metrics), the input donated) and ``init_fn`` (seed keys -> runner) jitted
@@ -111,6 +102,12 @@ def jit_programs(chunk_fn: Callable, init_fn: Callable, layout: Layout, state_cl
     init = jax.jit(init_fn, in_shardings=(layout.replicated,), out_shardings=runner,
                    compiler_options=init_compiler_options)
     return chunk, init
+
+
+def update_count(runner) -> int:
+    """The updates done, read from this process's first shard (every seed has done the same number; with seeds
+    split over hosts no process holds them all)."""
+    return int(np.asarray(runner.update.addressable_data(0)).ravel()[0])
 
 
 def describe(mesh: Mesh) -> str:
