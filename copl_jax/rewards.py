@@ -1,21 +1,38 @@
-"""Intrinsic rewards of the paper, each jittable and usable on its own.
+"""Intrinsic rewards of the paper: jittable functions, and the trainer's reward objects built on them.
 
 - ``gaussian_kernel`` and ``focal_reward``: the focal reward ``mean(map * kernel)`` on a confidence map, large when
   the target is big and central; ``focal_variant`` gives the ablations Focal[raw], Focal[delta] and w/o kernel.
 - ``clip_reward``: MineCLIP's reward from a softmax over the task prompt and negative prompts.
-- ``NoveltyState`` / ``novelty_reward``: ND_CLIP-style novelty, a predictor's error over a running std.
+- ``RunningMoments`` / ``novelty_reward``: ND_CLIP-style novelty, a predictor's error over a running std.
+
+The trainer asks every reward the same few things (``Reward``): the carry of a fresh episode (``start``), the
+intrinsic reward of the frame each env shows after a step and the next carry (``step``), and an update of whatever
+the reward learns (``train``, once per PPO update). ``Focal`` (and its variants), ``MineClip``, ``NdClip`` and
+``Sparse`` are one class each; ``make_reward`` builds one by name, so a new baseline is one class and one line there.
+Every reward carries the same ``RewardState`` and the runner the same ``NoveltyState``: the trainer's checkpoint
+layout does not depend on the reward.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import chex
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 from flax import struct
+
+from copl_jax.grounding import clip
+from copl_jax.grounding.clips import CLIP_FRAMES
+from copl_jax.pytree import tree_select
 
 FOCAL_COEF = 5.0  # lambda of the paper
 FOCAL_VARIANTS = ("focal", "focal_raw", "focal_delta", "focal_nokernel")
+REWARD_NAMES = FOCAL_VARIANTS + ("mineclip", "ndclip", "sparse")
+NOVELTY_LR = 1e-4  # ND_CLIP's predictor
 
 
 def gaussian_kernel(height: int, width: int, sigma: tuple[float, float] | None = None) -> chex.Array:
@@ -48,6 +65,16 @@ def focal_reward(confidence_map: chex.Array, kernel: chex.Array) -> chex.Array:
     return jnp.mean(confidence_map * kernel, axis=(-2, -1))
 
 
+def focal_value(variant: str, raw_map: chex.Array, denoised_map: chex.Array, kernel: chex.Array) -> chex.Array:
+    """The focal value that ``variant`` (one of ``FOCAL_VARIANTS``) reads: on the raw map for focal_raw, with a
+    kernel of ones for focal_nokernel, else on the denoised map."""
+    if variant == "focal_raw":
+        return focal_reward(raw_map, kernel)
+    if variant == "focal_nokernel":
+        return focal_reward(denoised_map, jnp.ones_like(kernel))
+    return focal_reward(denoised_map, kernel)
+
+
 def focal_variant(variant: str, raw_map: chex.Array, denoised_map: chex.Array, kernel: chex.Array,
                   previous_focal: chex.Array) -> tuple[chex.Array, chex.Array]:
     """(reward, focal value to carry to the next step) of one of ``FOCAL_VARIANTS``.
@@ -56,12 +83,7 @@ def focal_variant(variant: str, raw_map: chex.Array, denoised_map: chex.Array, k
     previous step (carry it, 0 at episode start); focal_nokernel: a kernel of ones."""
     if variant not in FOCAL_VARIANTS:
         raise ValueError(f"unknown focal variant {variant!r}; accepted: {', '.join(FOCAL_VARIANTS)}")
-    if variant == "focal_raw":
-        value = focal_reward(raw_map, kernel)
-    elif variant == "focal_nokernel":
-        value = focal_reward(denoised_map, jnp.ones_like(kernel))
-    else:
-        value = focal_reward(denoised_map, kernel)
+    value = focal_value(variant, raw_map, denoised_map, kernel)
     reward = value - previous_focal if variant == "focal_delta" else value
     return reward, value
 
@@ -108,3 +130,176 @@ def novelty_reward(prediction: chex.Array, target_emb: chex.Array, moments: Runn
     error = jnp.linalg.norm(prediction - target_emb, axis=-1)
     moments = moments.update(error)
     return error / jnp.sqrt(moments.var + 1e-8), moments
+
+
+# ---------------------------------------------------------------------------------------------------- the trainer's
+class NoveltyPredictor(nn.Module):
+    """ND_CLIP's predictor: the frame (averaged per patch) -> the frozen image embedding."""
+
+    out_dim: int
+
+    @nn.compact
+    def __call__(self, x):
+        x = nn.relu(nn.Dense(256)(x))
+        x = nn.relu(nn.Dense(256)(x))
+        return nn.Dense(self.out_dim)(x)
+
+
+@struct.dataclass
+class NoveltyState:
+    params: Any
+    opt_state: Any
+    moments: RunningMoments
+
+
+def novelty_optimizer() -> optax.GradientTransformation:
+    return optax.adam(NOVELTY_LR)
+
+
+def init_novelty(key: chex.PRNGKey, embed_dim: int, pooled_dim: int) -> NoveltyState:
+    """A fresh ND_CLIP predictor, its optimiser state and moments (every runner holds one, whatever its reward)."""
+    params = NoveltyPredictor(embed_dim).init(key, jnp.zeros((1, pooled_dim)))
+    return NoveltyState(params, novelty_optimizer().init(params), RunningMoments.create())
+
+
+@struct.dataclass
+class RewardState:
+    """What a reward carries from one step to the next, per env."""
+
+    prev_focal: chex.Array  # float32[B]: focal value of the current frame (Focal[delta])
+    window: chex.Array  # float32[B, 16, D]: the last image embeddings (MineCLIP reward), [B, 1, D] when unused
+
+
+class Reward:
+    """One intrinsic reward of the trainer: the step's reward is ``env reward + coef * intrinsic(o_{t+1})``.
+
+    ``view`` arguments are the frames as the grounding model sees them (``copl_jax.train.rollout.FrameView`` [B]:
+    ``image_emb``, ``raw_map``, ``reward_map``, ``pooled``) and ``g`` the text-side constants
+    (``rollout.Grounder``: ``kernel``, ``prompts``, ``zero_frame_emb``, ``params``, ``words``)."""
+
+    name = ""
+
+    def __init__(self, coef: float):
+        self.coef = coef
+
+    def focal_value(self, view, g) -> chex.Array:
+        """float32[B]: the focal value every carry keeps (what Focal[delta] takes the change of)."""
+        return focal_value("focal", view.raw_map, view.reward_map, g.kernel)
+
+    def window_start(self, image_emb: chex.Array, g) -> chex.Array:
+        """The embedding window of fresh episodes from their first frame's ``image_emb`` [B, D]: [B, 1, D] unless
+        the reward reads a longer one."""
+        return image_emb[:, None]
+
+    def start(self, view, g) -> RewardState:
+        """The carry of fresh episodes whose first frame is ``view``."""
+        return RewardState(prev_focal=self.focal_value(view, g), window=self.window_start(view.image_emb, g))
+
+    def carry(self, next_view, g, window: chex.Array) -> RewardState:
+        return RewardState(prev_focal=self.focal_value(next_view, g), window=window)
+
+    def step(self, state: RewardState, seen, next_view, done: chex.Array, task_id: chex.Array, g,
+             novelty: NoveltyState | None) -> tuple[chex.Array, RewardState, RunningMoments | None]:
+        """(intrinsic float32[B] of ``seen``, the frame each env shows after the step (its final frame where the
+        episode ended), the carry into the next step, whose frame is ``next_view`` (a fresh episode's where
+        ``done``), and the novelty moments when the reward updates them, else None)."""
+        raise NotImplementedError
+
+    def train(self, novelty: NoveltyState, views, key: chex.PRNGKey) -> tuple[NoveltyState, chex.Array]:
+        """Once per PPO update, from the rollout's reward frames ``views`` [T, B]: (novelty state, loss)."""
+        return novelty, jnp.float32(0.0)
+
+
+class Focal(Reward):
+    """The paper's focal reward, or one of its ablations (``FOCAL_VARIANTS``)."""
+
+    def __init__(self, coef: float, variant: str = "focal"):
+        if variant not in FOCAL_VARIANTS:
+            raise ValueError(f"unknown focal variant {variant!r}; accepted: {', '.join(FOCAL_VARIANTS)}")
+        super().__init__(coef)
+        self.name = self.variant = variant
+
+    def focal_value(self, view, g) -> chex.Array:
+        return focal_value(self.variant, view.raw_map, view.reward_map, g.kernel)
+
+    def step(self, state, seen, next_view, done, task_id, g, novelty):
+        intrinsic, _ = focal_variant(self.variant, seen.raw_map, seen.reward_map, g.kernel, state.prev_focal)
+        return intrinsic, self.carry(next_view, g, state.window), None
+
+
+class MineClip(Reward):
+    """MineCLIP's reward on the last ``CLIP_FRAMES`` frames (black frames before an episode's first)."""
+
+    name = "mineclip"
+
+    def window_start(self, image_emb, g):
+        pad = jnp.broadcast_to(g.zero_frame_emb, (image_emb.shape[0], CLIP_FRAMES - 1, image_emb.shape[-1]))
+        return jnp.concatenate([pad, image_emb[:, None]], axis=1)
+
+    def step(self, state, seen, next_view, done, task_id, g, novelty):
+        window = jnp.concatenate([state.window[:, 1:], seen.image_emb[:, None]], axis=1)
+        video = clip.encode_video(g.params, window)
+        intrinsic = jax.vmap(clip_reward, in_axes=(0, 0, None))(video, g.prompts[task_id], g.words.logit_scale)
+        window = tree_select(done, self.window_start(next_view.image_emb, g), window)
+        return intrinsic, self.carry(next_view, g, window), None
+
+
+class NdClip(Reward):
+    """ND_CLIP's novelty: a predictor of the frozen image embedding from the pooled frame, trained as it goes."""
+
+    name = "ndclip"
+
+    def __init__(self, coef: float, embed_dim: int, minibatches: int = 4):
+        super().__init__(coef)
+        self.net, self.optimizer, self.minibatches = NoveltyPredictor(embed_dim), novelty_optimizer(), minibatches
+
+    def step(self, state, seen, next_view, done, task_id, g, novelty):
+        if novelty is None:
+            raise ValueError("reward=ndclip needs the runner's novelty state (the step got novelty=None)")
+        prediction = self.net.apply(novelty.params, seen.pooled)
+        intrinsic, moments = novelty_reward(prediction, seen.image_emb, novelty.moments)
+        return intrinsic, self.carry(next_view, g, state.window), moments
+
+    def train(self, novelty, views, key):
+        """``minibatches`` Adam steps on the predictor's squared error over the rollout's frames."""
+        x = views.pooled.reshape(-1, views.pooled.shape[-1])
+        y = views.image_emb.reshape(-1, views.image_emb.shape[-1])
+        n = x.shape[0] // self.minibatches * self.minibatches
+        order = jax.random.permutation(key, x.shape[0])[:n].reshape(self.minibatches, -1)
+
+        def step(carry, idx):
+            params, opt_state = carry
+            loss, grads = jax.value_and_grad(
+                lambda p: jnp.mean(jnp.sum((self.net.apply(p, x[idx]) - y[idx]) ** 2, -1)))(params)
+            updates, opt_state = self.optimizer.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state), loss
+
+        (params, opt_state), losses = jax.lax.scan(step, (novelty.params, novelty.opt_state), order)
+        return novelty.replace(params=params, opt_state=opt_state), losses.mean()
+
+
+class Sparse(Reward):
+    """The env's reward alone."""
+
+    name = "sparse"
+
+    def __init__(self):
+        super().__init__(0.0)
+
+    def step(self, state, seen, next_view, done, task_id, g, novelty):
+        return jnp.zeros(done.shape, jnp.float32), self.carry(next_view, g, state.window), None
+
+
+def make_reward(name: str, focal_coef: float = FOCAL_COEF, clip_coef: float = 1.0, novelty_coef: float = 0.3,
+                embed_dim: int = 64) -> Reward:
+    """The reward ``name`` (one of ``REWARD_NAMES``) with its coefficient; ``embed_dim`` sizes ND_CLIP's
+    predictor (the grounding model's joint embedding)."""
+    if name in FOCAL_VARIANTS:
+        return Focal(focal_coef, name)
+    if name == "mineclip":
+        return MineClip(clip_coef)
+    if name == "ndclip":
+        return NdClip(novelty_coef, embed_dim)
+    if name == "sparse":
+        return Sparse()
+    raise ValueError(f"unknown reward {name!r}; accepted: {', '.join(REWARD_NAMES)}")

@@ -14,7 +14,6 @@ from typing import Any
 import chex
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
 from copl_jax import rewards
@@ -22,12 +21,10 @@ from copl_jax.agent.network import ActorCritic, AgentConfig, init_agent
 from copl_jax.agent.ppo import gae, make_optimizer, ppo_update
 from copl_jax.grounding import clip
 from copl_jax.train.config import RunConfig
-from copl_jax.train.rollout import (EnvCarry, NoveltyPredictor, NoveltyState, Stepper, make_grounder,
-                                    task_rep_dim)
+from copl_jax.rewards import NoveltyState
+from copl_jax.train.rollout import EnvCarry, Stepper, make_grounder, task_rep_dim
 from copl_jax.world.env import make
 from copl_jax.world.tasks import check_task_name
-
-NOVELTY_LR = 1e-4
 
 
 @struct.dataclass
@@ -74,8 +71,7 @@ class Trainer:
         self.net = ActorCritic(self.agent_config)
         self.optimizer = make_optimizer(cfg.ppo)
         self.embed_dim = gparams.config.embed_dim
-        self.novelty_net = NoveltyPredictor(self.embed_dim)
-        self.novelty_optimizer = optax.adam(NOVELTY_LR)
+        self.reward = rewards.make_reward(cfg.reward, cfg.focal_coef, cfg.clip_coef, cfg.novelty_coef, self.embed_dim)
         self.stepper = self.make_stepper(self.env_params, self.grounder)
         self._chunk_jit = jax.jit(over_seeds(self.chunk_one, cfg.seeds), donate_argnums=0)
         # lax.map, not vmap, over seeds: a vmapped orthogonal init is a batched QR, which jaxlib's CPU LAPACK
@@ -89,20 +85,18 @@ class Trainer:
 
     def make_stepper(self, env_params, grounder) -> Stepper:
         cfg = self.cfg
-        return Stepper(self.env, env_params, grounder, self.net, cfg.task_rep, cfg.reward, cfg.focal_coef,
-                       cfg.novelty_coef, cfg.clip_coef, cfg.ppo.gamma, cfg.num_final_slots, self.novelty_net)
+        return Stepper(self.env, env_params, grounder, self.net, cfg.task_rep, self.reward, cfg.ppo.gamma,
+                       cfg.num_final_slots)
 
     # ---------------------------------------------------------------------------------------------- state
     def init_one(self, key: chex.PRNGKey) -> RunnerState:
         k_net, k_env, k_nov, k_run = jax.random.split(key, 4)
         params = init_agent(k_net, self.net, self.embed_dim)
         pooled_dim = self.grid[0] * self.grid[1] * 3
-        nov_params = self.novelty_net.init(k_nov, jnp.zeros((1, pooled_dim)))
         return RunnerState(
             params=params, opt_state=self.optimizer.init(params),
             env=self.stepper.reset(k_env, self.cfg.ppo.num_envs, self.cfg.stagger_starts),
-            novelty=NoveltyState(nov_params, self.novelty_optimizer.init(nov_params), rewards.RunningMoments.create()),
-            key=k_run, update=jnp.int32(0))
+            novelty=rewards.init_novelty(k_nov, self.embed_dim, pooled_dim), key=k_run, update=jnp.int32(0))
 
     def seed_keys(self) -> chex.Array:
         return jnp.stack([jax.random.PRNGKey(self.cfg.seed + s) for s in range(self.cfg.seeds)])
@@ -167,7 +161,7 @@ class Trainer:
         return runner.replace(env=env, key=key, novelty=runner.novelty.replace(moments=moments)), traj, stats, views
 
     def update_one(self, runner: RunnerState):
-        """One PPO update: rollout, GAE, epochs x minibatches (and the novelty predictor when it is used)."""
+        """One PPO update: rollout, GAE, epochs x minibatches, and whatever the reward trains."""
         cfg = self.cfg.ppo
         runner, traj, stats, views = self.rollout(runner)
         env = runner.env
@@ -176,29 +170,11 @@ class Trainer:
         key, k_ppo, k_nov = jax.random.split(runner.key, 3)
         params, opt_state, ppo_metrics = ppo_update(self.net, self.optimizer, runner.params, runner.opt_state, traj,
                                                     advantages, targets, k_ppo, cfg)
-        novelty, novelty_loss = runner.novelty, jnp.float32(0.0)
-        if self.cfg.reward == "ndclip":
-            novelty, novelty_loss = self._train_novelty(novelty, views.pooled, views.image_emb, k_nov)
+        novelty, novelty_loss = self.reward.train(runner.novelty, views, k_nov)
         runner = runner.replace(params=params, opt_state=opt_state, novelty=novelty, key=key,
                                 update=runner.update + 1)
         return runner, dict(episode_metrics(stats, self.agent_config.num_tasks), **ppo_metrics,
                             novelty_loss=novelty_loss, value_target_mean=targets.mean())
-
-    def _train_novelty(self, novelty: NoveltyState, pooled, target, key, minibatches: int = 4):
-        x = pooled.reshape(-1, pooled.shape[-1])
-        y = target.reshape(-1, target.shape[-1])
-        n = x.shape[0] // minibatches * minibatches
-        order = jax.random.permutation(key, x.shape[0])[:n].reshape(minibatches, -1)
-
-        def step(carry, idx):
-            params, opt_state = carry
-            loss, grads = jax.value_and_grad(
-                lambda p: jnp.mean(jnp.sum((self.novelty_net.apply(p, x[idx]) - y[idx]) ** 2, -1)))(params)
-            updates, opt_state = self.novelty_optimizer.update(grads, opt_state, params)
-            return (optax.apply_updates(params, updates), opt_state), loss
-
-        (params, opt_state), losses = jax.lax.scan(step, (novelty.params, novelty.opt_state), order)
-        return novelty.replace(params=params, opt_state=opt_state), losses.mean()
 
     def chunk_one(self, runner: RunnerState):
         return jax.lax.scan(lambda r, _: self.update_one(r), runner, None, length=self.cfg.updates_per_chunk)

@@ -13,10 +13,7 @@ outside the step, so the step only runs the image tower.
 
 from __future__ import annotations
 
-from typing import Any
-
 import chex
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,11 +25,11 @@ from copl_jax.agent.ppo import Transition
 from copl_jax.grounding import clip
 from copl_jax.grounding.confidence import DENOISE_TAU, denoise, oracle_confidence_map
 from copl_jax.grounding.captions import instruction_captions, long_instruction
-from copl_jax.grounding.clips import CLIP_FRAMES
 from copl_jax.grounding.prompts import template_tokens
 from copl_jax.grounding.targets import extract_target, target_class_ids
 from copl_jax.grounding.tokenizer import tokenize
 from copl_jax.pytree import tree_select
+from copl_jax.rewards import NoveltyPredictor, NoveltyState, RewardState  # noqa: F401  (the trainer's, re-exported)
 from copl_jax.world.env import VoxelWorld
 from copl_jax.world.render import render
 from copl_jax.world.state import EnvParams, Observation, WorldState
@@ -190,33 +187,7 @@ def task_rep_dim(g: Grounder, task_rep: str, grid: tuple[int, int]) -> int:
     return int(g.task_text.shape[-1]) if task_rep in ("lcrl_t", "lcrl_i") else 1
 
 
-# ---------------------------------------------------------------------------------------------------- novelty
-class NoveltyPredictor(nn.Module):
-    """ND_CLIP's predictor: the frame (averaged per patch) -> the frozen image embedding."""
-
-    out_dim: int
-
-    @nn.compact
-    def __call__(self, x):
-        x = nn.relu(nn.Dense(256)(x))
-        x = nn.relu(nn.Dense(256)(x))
-        return nn.Dense(self.out_dim)(x)
-
-
-@struct.dataclass
-class NoveltyState:
-    params: Any
-    opt_state: Any
-    moments: rewards.RunningMoments
-
-
 # ---------------------------------------------------------------------------------------------------- carry
-@struct.dataclass
-class RewardState:
-    prev_focal: chex.Array  # float32[B]: focal value of the current frame (Focal[delta])
-    window: chex.Array  # float32[B, 16, D]: the last image embeddings (MineCLIP reward), [B, 1, D] when unused
-
-
 @struct.dataclass
 class EpisodeStats:
     ret: chex.Array  # float32[B]: return so far (env + intrinsic)
@@ -230,7 +201,7 @@ class EnvCarry:
     inputs: AgentInput  # [B]: what the policy sees now
     start: chex.Array  # bool[B]: the current step is an episode's first
     hidden: chex.Array  # float32[B, H]
-    reward: RewardState
+    reward: RewardState  # the intrinsic reward's carry (copl_jax.rewards)
     episode: EpisodeStats
 
 
@@ -252,13 +223,11 @@ class Stepper:
     """Builds the batched step for one configuration (static Python, pure jitted functions)."""
 
     def __init__(self, env: VoxelWorld, env_params: EnvParams, grounder: Grounder, net: ActorCritic,
-                 task_rep: str, reward: str, focal_coef: float, novelty_coef: float, clip_coef: float, gamma: float,
-                 final_slots: int, novelty_net: NoveltyPredictor | None = None):
+                 task_rep: str, reward: rewards.Reward, gamma: float, final_slots: int):
         self.env, self.params, self.g, self.net = env, env_params, grounder, net
         self.lean = env_params.replace(render=False)
         self.task_rep, self.reward = task_rep, reward
-        self.focal_coef, self.novelty_coef, self.clip_coef = focal_coef, novelty_coef, clip_coef
-        self.gamma, self.final_slots, self.novelty_net = gamma, final_slots, novelty_net
+        self.gamma, self.final_slots = gamma, final_slots
         self.greedy = False  # evaluation may take the most probable action instead of sampling
 
     # -- frames
@@ -271,21 +240,6 @@ class Stepper:
 
     def observe(self, state: WorldState) -> Observation:
         return jax.vmap(self.env.observe, in_axes=(0, None))(state, self.lean)
-
-    def window_start(self, emb: chex.Array) -> chex.Array:
-        """A fresh MineCLIP window: black-frame embeddings, the current frame last."""
-        if self.reward != "mineclip":
-            return emb[:, None]
-        pad = jnp.broadcast_to(self.g.zero_frame_emb, (emb.shape[0], CLIP_FRAMES - 1, emb.shape[-1]))
-        return jnp.concatenate([pad, emb[:, None]], axis=1)
-
-    def focal_value(self, view: FrameView) -> chex.Array:
-        kernel = self.g.kernel
-        if self.reward == "focal_raw":
-            return rewards.focal_reward(view.raw_map, kernel)
-        if self.reward == "focal_nokernel":
-            return rewards.focal_reward(view.reward_map, jnp.ones_like(kernel))
-        return rewards.focal_reward(view.reward_map, kernel)
 
     # -- reset
     def reset(self, key: chex.PRNGKey, num_envs: int, stagger: bool) -> EnvCarry:
@@ -300,7 +254,7 @@ class Stepper:
         return EnvCarry(
             env_state=state, inputs=inputs, start=jnp.ones(num_envs, bool),
             hidden=jnp.zeros((num_envs, self.net.config.hidden_size), jnp.float32),
-            reward=RewardState(prev_focal=self.focal_value(view), window=self.window_start(view.image_emb)),
+            reward=self.reward.start(view, self.g),
             episode=EpisodeStats(zeros, zeros, jnp.zeros(num_envs, jnp.int32)))
 
     # -- step
@@ -334,26 +288,10 @@ class Stepper:
                                   next_view)
 
         # Intrinsic reward on o_{t+1} (the final frame when the episode ended).
-        window_next, moments = carry.reward.window, None
-        if self.reward in rewards.FOCAL_VARIANTS:
-            value_now = self.focal_value(reward_view)
-            intrinsic = value_now - carry.reward.prev_focal if self.reward == "focal_delta" else value_now
-            coef = self.focal_coef
-        elif self.reward == "mineclip":
-            window = jnp.concatenate([carry.reward.window[:, 1:], reward_view.image_emb[:, None]], axis=1)
-            video = clip.encode_video(self.g.params, window)
-            intrinsic = jax.vmap(rewards.clip_reward, in_axes=(0, 0, None))(
-                video, self.g.prompts[state_step.task_id], self.g.words.logit_scale)
-            window_next = tree_select(done, self.window_start(next_view.image_emb), window)
-            coef = self.clip_coef
-        elif self.reward == "ndclip":
-            prediction = self.novelty_net.apply(novelty.params, reward_view.pooled)
-            intrinsic, moments = rewards.novelty_reward(prediction, reward_view.image_emb, novelty.moments)
-            coef = self.novelty_coef
-        else:
-            intrinsic, coef = jnp.zeros(b, jnp.float32), 0.0
+        intrinsic, reward_next, moments = self.reward.step(carry.reward, reward_view, next_view, done,
+                                                           state_step.task_id, self.g, novelty)
         intrinsic = jnp.where(done & ~has_final, 0.0, intrinsic)
-        total = env_reward + coef * intrinsic
+        total = env_reward + self.reward.coef * intrinsic
         # A time limit is not a terminal state: fold gamma * V(final observation) into the reward, then cut.
         missed = truncated & ~has_final
         bootstrap = jnp.where(has_final, final_value, value)
@@ -367,7 +305,7 @@ class Stepper:
         keep = ~done
         new_carry = EnvCarry(
             env_state=state_next, inputs=inputs_next, start=done, hidden=hidden,
-            reward=RewardState(prev_focal=self.focal_value(next_view), window=window_next),
+            reward=reward_next,
             episode=EpisodeStats(ep_ret * keep, ep_env * keep, ep_len * keep))
         transition = Transition(inputs=carry.inputs, start=carry.start, hidden=carry.hidden, action=action,
                                 log_prob=log_prob, value=value, reward=learn_reward, done=done)
