@@ -25,6 +25,8 @@ from copl_jax.world import TASKS, make
 from copl_jax.world.physics import INTERACT, MOVE
 
 GOLDEN = Path(__file__).with_name("golden.json")
+# floats to RTOL, not exactly: the trainer's initial parameters differ in the last bits from run to run (~1e-6
+# relative in their sums), and two PPO updates carry that on
 RTOL, ATOL = 1e-5, 1e-7
 NUM_ENVS, NUM_STEPS = 2, 5
 WORLD = dict(world_size=36, pool_size=2)  # the smallest world make accepts, to keep terrain generation cheap
@@ -213,6 +215,13 @@ def trainer_numbers(tmp_dir: str) -> dict:
     runner = trainer.init_seeds()
     layout = _layout(runner)
     init = {"params": _checksum(runner.params), "env": _checksum(runner.env), "key": np.asarray(runner.key).tolist()}
+    # three envs near their time limits, so episodes end inside the window: two at once (one final-frame slot, so
+    # one bootstraps from V(s_t)), one later; their next episodes start from the auto-reset
+    state = runner.env.env_state
+    left = jnp.asarray([[3, 3, 8, 0]])
+    limit = trainer.env_params.tasks.max_steps[state.task_id]
+    state = state.replace(step_count=jnp.where(left > 0, limit - left, state.step_count).astype(jnp.int32))
+    runner = runner.replace(env=runner.env.replace(env_state=state))
     runner, metrics = trainer.chunk(runner)
     metrics = {k: np.asarray(v).tolist() for k, v in jax.device_get(metrics).items()}
     return {"layout": layout, "init": init, "metrics": metrics, "update": np.asarray(runner.update).tolist(),
