@@ -55,7 +55,7 @@ import optax
 import orbax.checkpoint as ocp
 from flax import struct
 
-from copl_jax import cli
+from copl_jax import checkpoints, cli
 from copl_jax.grounding import data
 from copl_jax.grounding.clip import (GROUNDING_CONFIGS, LOGIT_SCALE_MAX, GroundingConfig, GroundingParams,
                                      clamped_logit_scale, encode_frames, encode_text, encode_video, init_grounding)
@@ -298,20 +298,6 @@ def make_step_data(cfg: PretrainConfig, image_hw: tuple[int, int]) -> tuple[tupl
 
 
 # ---------------------------------------------------------------------------------------------------------- run
-def checkpoint_manager(cfg: PretrainConfig) -> ocp.CheckpointManager:
-    # orbax writes each step into a temporary directory and renames it when complete: atomic on a POSIX disk
-    options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep, create=True)
-    return ocp.CheckpointManager(Path(cfg.out).absolute() / "checkpoints", options=options)
-
-
-def restore_latest(manager: ocp.CheckpointManager, template: TrainState) -> TrainState | None:
-    step = manager.latest_step()
-    if step is None:
-        return None
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
-    return manager.restore(step, args=ocp.args.StandardRestore(abstract))
-
-
 def plot_losses(log_path: Path, png_path: Path) -> None:
     import matplotlib
 
@@ -387,8 +373,10 @@ def run(cfg: PretrainConfig, model_config=None, progress: bool = True) -> TrainS
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     state = init_state(cfg, model_config)
-    manager = checkpoint_manager(cfg)
-    restored = restore_latest(manager, state) if cfg.resume else None
+    manager = checkpoints.checkpoint_manager(cfg.out, cfg.keep)
+    restored = checkpoints.restore(manager, state, mismatch="this pretraining state (another model or "
+                                   "PretrainConfig?)", advice="Start afresh with resume=false or another out."
+                                   ) if cfg.resume else None
     log_path = out / "losses.jsonl"
     if restored is not None:
         state = restored

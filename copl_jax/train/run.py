@@ -22,6 +22,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from copl_jax import checkpoints
 from copl_jax.train.config import RunConfig
 from copl_jax.train.program import RunnerState, Trainer
 
@@ -107,24 +108,15 @@ def _append_csv(path: Path, rows: list[dict]) -> None:
 
 
 def checkpoint_manager(out: Path) -> ocp.CheckpointManager:
-    # orbax writes each step into a temporary directory and renames it when complete: atomic on a POSIX disk
-    return ocp.CheckpointManager(out.absolute() / "checkpoints", options=ocp.CheckpointManagerOptions(
-        max_to_keep=2, create=True))
+    return checkpoints.checkpoint_manager(out, keep=2)
 
 
 def restore_runner(manager: ocp.CheckpointManager, template: RunnerState, step: int | None = None):
     """The checkpointed runner shaped like ``template`` (arrays or ``jax.ShapeDtypeStruct``s); None if none."""
-    step = manager.latest_step() if step is None else step
-    if step is None:
-        return None
-    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template)
-    try:
-        return manager.restore(step, args=ocp.args.StandardRestore(abstract))
-    except (ValueError, KeyError, TypeError) as err:
-        # e.g. a checkpoint from before 2026-12-17, whose Adam state was kept per leaf (now one flat vector)
-        raise ValueError(f"checkpoint {step} in {manager.directory} does not fit this trainer's state (another "
-                         f"agent, optimiser or copl_jax version?): {err}. Its agent parameters still load with "
-                         f"copl_jax.train.run.load_run; to train, start a new out_dir.") from err
+    # a checkpoint of another state layout (e.g. Adam's state per leaf, before it was one flat vector) is refused
+    return checkpoints.restore(manager, template, step, mismatch="this trainer's state (another agent, optimiser or "
+                               "copl_jax version?)", advice="Its agent parameters still load with "
+                               "copl_jax.train.run.load_run; to train, start a new out_dir.")
 
 
 def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None = None) -> Path:
