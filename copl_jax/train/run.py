@@ -21,13 +21,13 @@ from pathlib import Path
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+from tensorboardX import SummaryWriter
 
 from copl_jax import checkpoints
 from copl_jax.train.config import RunConfig
 from copl_jax.train.program import RunnerState, Trainer
 
-# Settings that may change between a run and its resumption (they do not change what is computed).
-# settings that change how a run is driven, not what it computes
+# Settings that may change between a run and its resumption: they change how a run is driven, not what it computes.
 RESUMABLE_DIFFERENCES = ("progress", "max_minutes", "total_steps", "updates_per_chunk", "ckpt_every")
 log = logging.getLogger(__name__)
 METRICS_FILE = "metrics.csv"
@@ -148,7 +148,7 @@ def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None
         if metrics_path.exists():
             metrics_path.unlink()  # a fresh run starts a fresh log
 
-    writer = _tensorboard(out)
+    writer = SummaryWriter(str(out / "tensorboard"))
     k = cfg.updates_per_chunk
     total_chunks = math.ceil(cfg.num_updates / k)
     done_updates = int(np.asarray(runner.update)[0])
@@ -185,23 +185,12 @@ def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None
                 break
     finally:
         bar.close()
-        if writer is not None:
-            writer.close()
+        writer.close()
         manager.close()
     return out
 
 
-def _tensorboard(out: Path):
-    try:
-        from tensorboardX import SummaryWriter
-    except ImportError:  # TensorBoard logs are optional; the CSV always exists
-        return None
-    return SummaryWriter(str(out / "tensorboard"))
-
-
-def _log_tensorboard(writer, rows: list[dict], seeds: int) -> None:
-    if writer is None:
-        return
+def _log_tensorboard(writer: SummaryWriter, rows: list[dict], seeds: int) -> None:
     for i in range(0, len(rows), seeds):
         group = rows[i:i + seeds]
         step = group[0]["env_steps"]
