@@ -44,7 +44,7 @@ def gaussian_kernel(height: int, width: int, sigma: tuple[float, float] | None =
     s1, s2 = sigma if sigma is not None else (height / 3.0, width / 3.0)
     if s1 <= 0 or s2 <= 0:
         raise ValueError(f"sigma={sigma}; accepted: two positive numbers")
-    # NumPy, then one transfer: the shapes are static, and eager jnp ops compile one program each (0.7 s cold)
+    # NumPy, then one transfer: the shapes are static, and eager jnp ops compile one program each
     i = np.arange(height, dtype=np.float32)[:, None]
     j = np.arange(width, dtype=np.float32)[None, :]
     mu1, mu2 = (height - 1) / 2.0, (width - 1) / 2.0

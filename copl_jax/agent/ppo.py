@@ -131,8 +131,7 @@ def make_optimizer(cfg: PpoConfig) -> optax.GradientTransformation:
     """Global-norm clipping and Adam, on the parameters flattened into one vector (``optax.flatten``).
 
     The same arithmetic as per leaf, but XLA:CPU emits one kernel per leaf and per elementwise step of the
-    per-leaf form (55 leaves: ~160 fusions); flat, the PPO update compiles in 4.0-4.2 s instead of 5.1-5.3 s and
-    runs as fast (benchmarks in docs/performance.md, "Session 11")."""
+    per-leaf form; flat, the PPO update compiles faster and runs as fast (docs/performance.md)."""
     return optax.flatten(optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr, eps=1e-5)))
 
 

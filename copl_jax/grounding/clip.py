@@ -50,8 +50,8 @@ class GroundingConfig:
 
 # One grounding model per named ViT size; the temporal and text towers are the same small ones for all.
 GROUNDING_CONFIGS: dict[str, GroundingConfig] = {name: GroundingConfig(image=vit) for name, vit in VIT_CONFIGS.items()}
-# Both feed-forwards at half width (mlp_ratio 2): about 1.35x less grounding work at the same 10 x 16 map
-# (docs/performance.md, "Session 9"); pretrain.py can warm-start it from the default model (layers.shrink_mlp).
+# Both feed-forwards at half width (mlp_ratio 2): less grounding work at the same 10 x 16 map
+# (docs/performance.md); pretrain.py can warm-start it from the default model (layers.shrink_mlp).
 GROUNDING_CONFIGS["40x64/p4/mlp2"] = GroundingConfig(image=dataclasses.replace(VIT_CONFIGS["40x64/p4"], mlp_ratio=2),
                                                      temporal=TemporalConfig(mlp_ratio=2))
 

@@ -24,9 +24,8 @@ def attention(q: jax.Array, k: jax.Array, v: jax.Array) -> jax.Array:
     The same values as ``jax.nn.dot_product_attention`` (to ~3e-6 on the ViT's maps), written for XLA:CPU: heads
     go to the front so both products are plain batched matmuls over [T, H] x [H, S], the exponentials are
     normalised after the value product (a [T, H] divide instead of a [T, S] one), and nothing is materialised
-    twice. On the 160-token ViT this ran the whole grounding forward 1.2-1.4x faster than
-    ``dot_product_attention``, whose CPU lowering computes the scores in the [B, T, N, S] layout and normalises
-    them in a separate pass (docs/performance.md, session 8)."""
+    twice. It runs the grounding forward faster than ``dot_product_attention``, whose CPU lowering computes the
+    scores in the [B, T, N, S] layout and normalises them in a separate pass (docs/performance.md)."""
     scale = q.shape[-1] ** -0.5
     q, k, v = (x.transpose(0, 2, 1, 3) for x in (q, k, v))  # [B, N, T|S, H]
     scores = jnp.einsum("bntd,bnsd->bnts", q * scale, k)

@@ -129,9 +129,9 @@ def area_loss(patch_emb: chex.Array, word_emb: chex.Array, logit_scale: chex.Arr
     """How much of the picture each present word holds, an image-level quantity like its caption: the mean over
     patches of the word's softmax probability should match the share of the picture's pixels it covers. Why: the
     readout term asks a present word to win one patch, and grass (present in almost every picture) may explain all
-    the others, so a cow kept its head and lost its body to grass (55-63 % of cow and sheep patches); an area
-    target makes the cow claim as many patches as it covers, which ones is still the model's to find. Absolute
-    difference of logs, floored at half a patch. counts int32[B, W] pixels per word, ``pixels`` = H * W."""
+    the others, so a cow kept its head and lost its body to grass; an area target makes the cow claim as many
+    patches as it covers, which ones is still the model's to find. Absolute difference of logs, floored at half a
+    patch. counts int32[B, W] pixels per word, ``pixels`` = H * W."""
     probs = jax.nn.softmax(_readout_logits(patch_emb, word_emb, logit_scale), axis=-1).mean(axis=(1, 2))
     floor = 0.5 / (patch_emb.shape[1] * patch_emb.shape[2])
     gap = jnp.abs(jnp.log(probs + floor) - jnp.log(counts / pixels + floor))

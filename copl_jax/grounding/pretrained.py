@@ -75,7 +75,7 @@ def unflatten_params(arrays: dict[str, np.ndarray], config: GroundingConfig) -> 
         a = arrays[name]
         if a.shape != spec.shape or a.dtype != spec.dtype:
             raise ValueError(f"{name}: stored {a.shape} {a.dtype}, config wants {spec.shape} {spec.dtype}")
-        out.append(jax.device_put(a))  # not jnp.asarray: that compiles a program per array (~25 ms each, cold)
+        out.append(jax.device_put(a))  # not jnp.asarray: that compiles a program per array
     return jax.tree_util.tree_unflatten(treedef, out)
 
 

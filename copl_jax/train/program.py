@@ -56,8 +56,8 @@ class Trainer:
             raise ValueError(f"world.image_height x image_width = {w.image_height} x {w.image_width} does not match "
                              f"the grounding model's input {vit.image_hw[0]} x {vit.image_hw[1]}; accepted: "
                              f"{vit.image_hw[0]} x {vit.image_hw[1]} (or load another grounding model)")
-        # The terrain pools (one XLA program, ~3 s) are built on a second thread while this one embeds the text
-        # side (~4 s): XLA compiles and runs without the GIL, so a cold start saves most of the shorter of the two.
+        # The terrain pools are built on a second thread while this one embeds the text side: XLA compiles and
+        # runs without the GIL, so a cold start saves most of the shorter of the two.
         with ThreadPoolExecutor(1) as pool:
             world = pool.submit(make, cfg.env, render=True, world_size=w.world_size, pool_size=w.pool_size,
                                 image_height=w.image_height, image_width=w.image_width, seed=w.seed)
@@ -76,9 +76,9 @@ class Trainer:
         self._chunk_jit = jax.jit(over_seeds(self.chunk_one, cfg.seeds), donate_argnums=0)
         # lax.map, not vmap, over seeds: a vmapped orthogonal init is a batched QR, which jaxlib's CPU LAPACK
         # kernel splits over XLA's intra-op thread pool from inside that pool; with 2 cores the pool's threads
-        # both wait on their own subtasks and the program never finishes (seen with seeds=2 on this machine).
-        # The init program runs once: XLA's backend optimisation level 0 compiles it in 11.7 s instead of 15.5 s
-        # (alone on the 2 cores) and runs it in 0.6 s instead of 0.4 s; its compile overlaps the chunk's.
+        # both wait on their own subtasks and the program never finishes (seeds=2 on a 2-core machine).
+        # The init program runs once: XLA's backend optimisation level 0 compiles it faster, for a slightly slower
+        # run; its compile overlaps the chunk's.
         self._init_jit = jax.jit(lambda keys: jax.lax.map(self.init_one, keys),
                                  compiler_options={"xla_backend_optimization_level": 0})
         self._chunk, self._init = self._chunk_jit, self._init_jit  # replaced by executables in compile()
@@ -115,12 +115,9 @@ class Trainer:
         (measured from the common start); ``parallel=False`` compiles one after the other
         (benchmarks/bench_startup.py compares the two).
 
-        In parallel, the init program is traced first (~2 s) and XLA-compiles on a second thread (without the GIL)
-        while this one traces the chunk program (~10 s of Python on one core) and then compiles it. The init's
-        compile fills the core that the chunk's trace leaves idle: six cold starts each way on the 2-core AMD
-        machine, from the Trainer to both compiled, 35.3 s median against 36.8 s with the chunk traced first
-        (docs/performance.md, "Session 12"). Tracing both at once made them share the GIL (session 6: 50 s against
-        42.5 s)."""
+        In parallel, the init program is traced first (the shorter trace) and XLA-compiles on a second thread
+        (without the GIL) while this one traces the chunk program and then compiles it: the init's compile fills
+        the core that the chunk's trace leaves idle. Tracing both at once would make them share the GIL."""
         t0 = time.perf_counter()
         want_chunk = self._chunk is self._chunk_jit
         want_init = init and self._init is self._init_jit
@@ -185,9 +182,8 @@ class Trainer:
 
 
 def over_seeds(fn, seeds: int):
-    """``fn`` on states with a leading seed axis: vmapped, or with one seed called on the squeezed state. Batching
-    the whole training program over an axis of one cost a cold start 2.9 s of tracing and 1.5 s of XLA compile
-    (4.0 + 21.1 s against 6.9 + 22.6 s), for the same results and speed."""
+    """``fn`` on states with a leading seed axis: vmapped, or with one seed called on the squeezed state (batching
+    the whole training program over an axis of one only lengthens its trace and compile, for the same results)."""
     if seeds > 1:
         return jax.vmap(fn)
 

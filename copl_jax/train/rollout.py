@@ -86,8 +86,8 @@ def make_grounder(params: clip.GroundingParams, instructions, grid: tuple[int, i
     for row, c in enumerate(ids):
         oracle_ids[row, :len(c)] = c
     # All the model calls are one jitted program and the glue is NumPy: eager jnp ops compile one small program
-    # each, which cost ~10 s of a cold start (the eager ViT on the black frame alone ~4.5 s). One program for the
-    # word ensembles, the sentences and the black frame: 2.5 s here against 3.5 s for three (2-core machine).
+    # each, which slows a cold start; one program for the word ensembles, the sentences and the black frame
+    # holds the text tower once.
     unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     word_tokens = template_tokens(clip.target_words(targets), params.text.config.context_length)
     prompt_lists = [clip_prompts(i) for i in instructions]
@@ -119,7 +119,7 @@ def _text_side(params: clip.GroundingParams, word_tokens, sentence_tokens, black
     return words, emb[n * templates:], clip.encode_frames(params, black)[0]
 
 
-GROUNDING_CHUNK = 16  # most frames per ViT call inside the step (8-16 within 10% of each other; 22 MB temp at 16)
+GROUNDING_CHUNK = 16  # most frames per ViT call inside the step: their temporaries stay in cache
 
 
 def chunk_size(frames: int, chunk: int = GROUNDING_CHUNK) -> int:
@@ -127,7 +127,7 @@ def chunk_size(frames: int, chunk: int = GROUNDING_CHUNK) -> int:
     needed. The largest divisor of ``frames`` in [chunk / 2, chunk] if there is one (36 frames, 32 envs + 4 final
     slots: 12), else ``ceil(frames / ceil(frames / chunk))`` (fewer than one padded frame per call).
 
-    Padding 36 frames to 3 x 16 ran the ViT on a third more frames than needed (benchmarks: 1.3x on 36 frames)."""
+    Padding 36 frames to 3 x 16 would run the ViT on a third more frames than needed."""
     if frames <= chunk:
         return frames
     for size in range(chunk, (chunk + 1) // 2 - 1, -1):
@@ -141,9 +141,8 @@ def encode_frames_chunked(params: clip.GroundingParams, rgb: chex.Array, chunk: 
     """``clip.encode_frames`` on [B, H, W, 3] in calls of at most ``chunk`` frames (``lax.map``; the call size from
     ``chunk_size``), same results.
 
-    On a CPU the whole-batch forward is bound by its large temporaries (a 160-token ViT on 64 frames keeps ~160 MB
-    live, re-faulted on every call); calls of 8-16 frames stay in cache and ran 1.7-1.8x faster in
-    benchmarks/bench_roofline.py."""
+    On a CPU the whole-batch forward is bound by its large temporaries (re-faulted on every call); calls of 8-16
+    frames keep them in cache (benchmarks/bench_roofline.py)."""
     b = rgb.shape[0]
     size = chunk_size(b, chunk)
     if size == b:

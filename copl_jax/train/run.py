@@ -122,7 +122,7 @@ def restore_runner(manager: ocp.CheckpointManager, template: RunnerState, step: 
 def train(cfg: RunConfig, max_chunks: int | None = None, trainer: Trainer | None = None) -> Path:
     """Train (or resume) the run in ``cfg.out_dir``; returns the run directory.
 
-    ``max_chunks`` stops after that many chunks in this call (as a time-boxed session would); ``cfg.max_minutes``
+    ``max_chunks`` stops after that many chunks in this call (as a time-boxed job would); ``cfg.max_minutes``
     stops after the first chunk that passes the time. Either way the state is checkpointed and a later call goes on.
     """
     from tqdm import tqdm

@@ -150,7 +150,7 @@ BIOME = {name: i for i, name in enumerate(BIOME_NAMES)}
 NUM_BIOMES = len(BIOME_NAMES)
 
 # The rule tables as JAX arrays, so jitted code can index them with traced ids (np.asarray gives them back).
-# jax.device_put, not jnp.asarray: in this jax the latter compiles a small program per array (~25 ms each, cold).
+# jax.device_put, not jnp.asarray: in this jax the latter compiles a small program per array.
 import jax  # noqa: E402
 
 ITEM_TOOL_CLASS, ITEM_MINING_SPEED, ITEM_ATTACK_DAMAGE = map(jax.device_put, (ITEM_TOOL_CLASS, ITEM_MINING_SPEED,

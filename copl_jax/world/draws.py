@@ -1,9 +1,8 @@
 """All of a tick's random numbers from one generator call.
 
 Every ``jax.random`` call (each ``split`` too) inlines a whole threefry hash into the XLA program, and XLA:CPU
-compiles each of those into kernels of its own: the world step and reset drew from 15 calls; with the rollout
-step's splits and the policy's sampling, a fifth of the rollout step's kernels (docs/performance.md, session 12).
-Drawing one flat block of uniforms and carving it gives the same distributions from a single hash.
+compiles each of those into kernels of its own, so many small draws make many kernels. Drawing one flat block of
+uniforms and carving it gives the same distributions from a single hash.
 """
 
 from __future__ import annotations

@@ -59,7 +59,7 @@ WANDER_START_PROB = 1.0 / 40.0  # per idle step, chance to start a walk
 WANDER_MIN_STEPS, WANDER_MAX_STEPS = 20, 60
 
 # The rule tables as JAX arrays, so jitted code can index them with traced ids (np.asarray gives them back).
-# jax.device_put, not jnp.asarray: in this jax the latter compiles a small program per array (~25 ms each, cold).
+# jax.device_put, not jnp.asarray: in this jax the latter compiles a small program per array.
 import jax  # noqa: E402
 
 (MOB_WIDTH, MOB_HEIGHT, MOB_HEALTH, MOB_WANDER_SPEED, MOB_FLEE_SPEED, MOB_MILK_ITEM, MOB_SHEAR_ITEM, MOB_SHEARED_KIND,

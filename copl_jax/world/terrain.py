@@ -4,8 +4,7 @@
 and ``reset`` draws from the pool (see docs/design.md: generating 100k voxels on every auto-reset would cost more
 than the whole step). The biome is a traced id (its style is read from ``STYLE_TABLE``), so one compiled program
 serves every biome: ``generate_pools`` (explicit keys) and ``biome_pools`` (make's: keys from the world seed) build
-the pools of all of a task set's biomes in one call, which took the cold start of ``make`` from one compile per
-biome to one.
+the pools of all of a task set's biomes in one call, so ``make`` compiles once, not once per biome.
 """
 
 from __future__ import annotations

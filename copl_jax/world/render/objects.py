@@ -111,7 +111,7 @@ def _tile(x, tiles: _Tiles):
     """A per-tile value [rows, cols] spread over its pixels, as [rows, 1, W] for pixel arrays [rows, th, W].
 
     The image width stays the minor axis, so vector lanes run along image rows rather than across a tile's few
-    columns (tiles 6 pixels wide ran the object pass 2.3x slower than 8, and 8 is half an AVX-512 register)."""
+    columns (narrower tiles ran the object pass slower; 8 is half an AVX-512 register)."""
     return jnp.repeat(x, tiles.shape[3], axis=1)[:, None, :]
 
 

@@ -15,8 +15,7 @@ from jax import lax
 def _materialize(fn, token: chex.Array, shape: tuple[int, ...]):
     """``fn()``, a uint32 array of ``shape``, computed exactly once into a buffer. ``token`` is any finite traced
     float (the trip count is 1). The caller states the shape: finding it with ``jax.eval_shape(fn)`` traced every
-    stage twice (~1.5 s of each cold start; ``lax.optimization_barrier`` instead of the loop is no fusion boundary
-    here: the renderer ran 3.4x slower)."""
+    stage twice, and ``lax.optimization_barrier`` instead of the loop is no fusion boundary here."""
     init = jnp.zeros(shape, jnp.uint32)
     trips = 1 + (token > jnp.float32(3e38)).astype(jnp.int32)
     return lax.fori_loop(0, trips, lambda _, __: fn(), init)
