@@ -143,10 +143,6 @@ class Controls:
         self.camera.clear()
 
 
-def _tree_select(pred, on_true, on_false):
-    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
-
-
 def load_map_model(map_mode: str, image_hw: tuple[int, int], grounding: str = ""):
     """The grounding weights for ``map`` (None for map=false), refusing a frame size the model was not made for."""
     if map_mode == "false":
@@ -200,7 +196,7 @@ class PlaySession:
         k_reset, k_step = jax.random.split(key)
         lean = self.params.replace(render=False)  # the frame is rendered below, once, with its segmentation
         _, stepped, reward, _, truncated, info = self.env.step_env(k_step, state, action, lean)
-        state = _tree_select(reset, self.env.reset_state(k_reset, lean), stepped)
+        state = self.env.auto_reset(k_reset, reset, stepped, lean)
         rgb, seg = render(state, self.params)
         out = {"rgb": rgb, "reward": jnp.where(reset, 0.0, reward), "truncated": truncated & ~reset,
                "success": info["success"] & ~reset, "failure": info["failure"] & ~reset}
