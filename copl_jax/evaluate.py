@@ -6,9 +6,10 @@
 Arguments (``key=value``): run (a run directory, or a policy file written by ``copl_jax.policy.export_policy``),
 env (a task set; default: the one it trained on), episodes (per instruction and seed), greedy (true: the most
 probable action; default false: sample, as in training), world_seed (terrain pool; default the run's), out (file
-stem; default RUN/eval_ENV, or POLICY_eval_ENV beside a policy file), progress. Writes OUT.md and OUT.csv.
+stem; default RUN/eval_ENV, or POLICY_eval_ENV beside a policy file), envs (run at once), progress. Writes OUT.md and OUT.csv.
 
-Each instruction's episodes run in rounds of up to 100 envs; a round ends when all its first episodes have.
+An instruction's episodes queue through ``envs`` envs (default 25): an env whose episode ended starts the next one,
+and the loop stops when the last of the first ``episodes`` episodes started has ended.
 
 Precision follows the paper: for a kill task, kills of the target over kills of any animal; for an item task,
 successes over successes plus failures (a wrong item of the domain).
@@ -39,11 +40,14 @@ COMMAND = cli.Command(
     cli.Key("world_seed", cli.Optional(cli.Int(ge=0)), None, "the terrain pool's seed; null: the run's"),
     cli.Key("out", cli.Optional(cli.Path()), None,
             "file stem of OUT.md and OUT.csv; null: RUN/eval_ENV, or POLICY_eval_ENV beside a policy file"),
-    cli.Key("progress", cli.Bool(), True, "a progress bar over evaluation rounds"),
+    cli.Key("envs", cli.Int(ge=1), None, "envs run at once, the episodes queued through them; null: "
+            "min(episodes, 25)"),
+    cli.Key("progress", cli.Bool(), True, "a progress bar over instructions"),
     examples=("python -m copl_jax.evaluate run=runs/hunting-copl-focal env=hunting_unseen episodes=100",),
 )
-# Envs per evaluation round: 100 episodes of an instruction in one round.
-MAX_EVAL_ENVS = 100
+# Envs the episodes queue through. Few enough that the one long episode of an instruction the agent has mostly
+# learnt does not hold many idle envs (the loop runs until the last recorded episode ends), enough to batch well.
+EVAL_ENVS = 25
 
 
 def check_transfer(method: str, trained_env: str, eval_env: str) -> None:
@@ -56,45 +60,52 @@ def check_transfer(method: str, trained_env: str, eval_env: str) -> None:
                          f"method=copl, lcrl_t or lcrl_i)")
 
 
-def outcome_program(trainer, num_envs: int, steps: int, greedy: bool):
-    """A jitted (agent params, key, env params, grounder) -> the first episode of each of ``num_envs`` envs as
-    (success, kills, failure, length, steps run) int arrays. Env params and grounder are arguments, so every
-    instruction of a task set (same shapes) reuses one compiled program.
+def outcome_program(trainer, slots: int, episodes: int, steps: int, greedy: bool):
+    """A jitted (agent params, key, env params, grounder) -> ``episodes`` episodes as (success, kills, failure,
+    length) int arrays [episodes] and the steps run. Env params and grounder are arguments, so every instruction
+    of a task set (same shapes) reuses one compiled program.
 
-    The loop stops as soon as every env's first episode has ended (at most ``steps``); step ``t`` always uses the
-    ``t``-th of ``steps`` keys split up front, so stopping early changes no outcome."""
+    The episodes queue through ``slots`` envs: each episode takes its id when it starts (the first ``slots`` at
+    step 0, the next ones in slot order as episodes end), and only ids below ``episodes`` are recorded, so the
+    sample is the first ``episodes`` episodes started, whatever their lengths (counting the first ones to *end*
+    would favour short ones). A slot whose episode ended starts the next at once, so no env idles until the
+    slowest one of a round has ended. The loop stops when every recorded episode has ended; ``steps`` (the
+    longest step limit) bounds it at (ceil(episodes / slots) + 1) * steps, the worst case of this queue."""
+    cap = (-(-episodes // slots) + 1) * steps
 
     def run(params, key, env_params, grounder):
         stepper = trainer.make_stepper(env_params, grounder)
         stepper.greedy = greedy
         k_reset, k_run = jax.random.split(key)
-        carry = stepper.reset(k_reset, num_envs, stagger=False)
-        zeros = jnp.zeros(num_envs, jnp.int32)
-        keys = jax.random.split(k_run, steps)
+        carry = stepper.reset(k_reset, slots, stagger=False)
+        zeros = jnp.zeros(episodes, jnp.int32)
 
         def cond(state):
-            t, finished = state[0], state[2]
-            return (t < steps) & ~jnp.all(finished)
+            return (state[0] < cap) & ~jnp.all(state[4])
 
         def body(state):
-            t, carry, finished, success, kills, failure, length = state
-            carry, _, stats, _, _ = stepper.step(params, carry, keys[t], None)
-            live = ~finished
-            success = success + (live & stats.done & stats.success)
-            failure = failure + (live & stats.done & stats.failure)
-            kills = kills + live * stats.kills
-            length = length + live
-            return t + 1, carry, finished | stats.done, success, kills, failure, length
+            t, carry, ep, next_id, ended, success, kills, failure, length = state
+            carry, _, stats, _, _ = stepper.step(params, carry, jax.random.fold_in(k_run, t), None)
+            done = stats.done
+            # ids >= episodes are out of bounds: "drop" leaves them unrecorded
+            length = length.at[ep].add(1, mode="drop")
+            kills = kills.at[ep].add(stats.kills.astype(jnp.int32), mode="drop")
+            success = success.at[ep].add((done & stats.success).astype(jnp.int32), mode="drop")
+            failure = failure.at[ep].add((done & stats.failure).astype(jnp.int32), mode="drop")
+            ended = ended.at[jnp.where(done, ep, episodes)].set(True, mode="drop")
+            ep = jnp.where(done, next_id + jnp.cumsum(done) - 1, ep)  # the next ids, in slot order
+            return t + 1, carry, ep, next_id + done.sum(), ended, success, kills, failure, length
 
-        init = (jnp.int32(0), carry, jnp.zeros(num_envs, bool), zeros, zeros, zeros, zeros)
-        t, _, _, success, kills, failure, length = jax.lax.while_loop(cond, body, init)
+        init = (jnp.int32(0), carry, jnp.arange(slots), jnp.int32(slots), jnp.zeros(episodes, bool),
+                zeros, zeros, zeros, zeros)
+        t, _, _, _, _, success, kills, failure, length = jax.lax.while_loop(cond, body, init)
         return success, kills, failure, length, t
 
     return jax.jit(run)
 
 
 def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False, world_seed: int | None = None,
-             progress: bool = False):
+             progress: bool = False, envs: int | None = None):
     """Per instruction: success and precision of every seed. ``run`` is a run directory (its newest checkpoint) or
     a policy file (``copl_jax.policy.export_policy``). Returns (rows, config, update); each row also carries the
     env steps run and the wall seconds spent on its instruction."""
@@ -112,16 +123,18 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
     env = env or cfg.env
     check_transfer(cfg.method, cfg.env, env)
     world = cfg.world if world_seed is None else dataclasses.replace(cfg.world, seed=world_seed)
-    num_envs = min(episodes, MAX_EVAL_ENVS)
-    rounds = -(-episodes // num_envs)
+    if envs is not None and envs < 1:
+        raise ValueError(f"envs={envs}; accepted: >= 1 (or None: min(episodes, {EVAL_ENVS}))")
+    num_envs = min(episodes, envs or EVAL_ENVS)
     # one device, whatever the run trained on (devices=N would have to divide these envs too)
     eval_cfg = dataclasses.replace(cfg, env=env, world=world, seeds=1, devices=1, ppo=dataclasses.replace(
         cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length), final_slots=1)
     trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
     seeds = jax.tree.leaves(params)[0].shape[0]
     rows = []
-    program = outcome_program(trainer, num_envs, max(i.max_steps for i in trainer.env.instructions), greedy)
-    bar = tqdm(total=len(trainer.env.instructions) * seeds * rounds, unit="round", disable=not progress,
+    program = outcome_program(trainer, num_envs, episodes, max(i.max_steps for i in trainer.env.instructions),
+                              greedy)
+    bar = tqdm(total=len(trainer.env.instructions) * seeds, unit="instruction", disable=not progress,
                desc=f"evaluate {env}", dynamic_ncols=True)
     for t, ins in enumerate(trainer.env.instructions):
         grounder = make_grounder(trainer.grounder.params, (ins,), trainer.grid, cfg.kernel_sigma,
@@ -130,13 +143,9 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
         for s in range(seeds):
             t0 = time.time()
             seed_params = jax.tree.map(lambda x: jnp.asarray(x[s]), params)
-            outs = []
-            for r in range(rounds):
-                outs.append(jax.device_get(program(seed_params, jax.random.PRNGKey(1000 * s + r), env_params,
-                                                   grounder)))
-                bar.update(1)
-            success, kills, failure, length = (np.concatenate([np.asarray(o[i]) for o in outs])[:episodes]
-                                               for i in range(4))
+            success, kills, failure, length, ran = (np.asarray(o) for o in jax.device_get(
+                program(seed_params, jax.random.PRNGKey(1000 * s), env_params, grounder)))
+            bar.update(1)
             if ins.kill:
                 precision = success.sum() / kills.sum() if kills.sum() else float("nan")
             else:
@@ -145,7 +154,7 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
             rows.append({"instruction": ins.text, "seed": cfg.seed + s, "episodes": len(success),
                          "success": float(success.mean()), "precision": float(precision),
                          "mean_length": float(length.mean()),
-                         "env_steps": int(sum(int(o[4]) for o in outs) * num_envs),
+                         "env_steps": int(ran) * num_envs,
                          "seconds": round(time.time() - t0, 1)})
     bar.close()
     return rows, cfg, update
@@ -178,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
     args = COMMAND.parse(argv)
     with cli.user_errors():
         rows, cfg, update = evaluate(args.run, args.env or "", args.episodes, args.greedy, args.world_seed,
-                                     progress=args.progress)
+                                     progress=args.progress, envs=args.envs)
         env = args.env or cfg.env
         run = Path(args.run)
         out = Path(args.out or (run.parent / f"{run.stem}_eval_{env}" if run.is_file() else run / f"eval_{env}"))

@@ -204,37 +204,54 @@ def test_evaluate_plot_and_transfer_checks(tiny_trainer, tmp_path):
         check_transfer("copl", "hunting", "nowhere")
 
 
-def test_evaluation_stops_when_every_episode_has_ended_and_changes_no_outcome(tiny_trainer):
+def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_started(tiny_trainer):
+    """Five episodes through three envs: each env starts the next episode as its own ends; the recorded ones are the
+    first five started (ids in slot order), each once, and the loop stops when the last of them ends. The
+    bookkeeping is replayed in NumPy on a plain scan of the same steps."""
     from copl_jax.evaluate import outcome_program
 
-    trainer, envs, limit, steps = tiny_trainer, 3, 12, 40
+    trainer, slots, episodes, limit = tiny_trainer, 3, 5, 12
     params = jax.tree.map(lambda x: x[0], trainer.init_seeds().params)
     env_params = trainer.env_params.replace(tasks=trainer.env_params.tasks.replace(
         max_steps=jnp.full_like(trainer.env_params.tasks.max_steps, limit)))
     key = jax.random.PRNGKey(5)
-    success, kills, failure, length, ran = outcome_program(trainer, envs, steps, False)(
+    success, kills, failure, length, ran = outcome_program(trainer, slots, episodes, limit, False)(
         params, key, env_params, trainer.grounder)
+    cap = 3 * limit  # (ceil(5 / 3) + 1) * limit
 
     @jax.jit
-    def reference(params, key):  # every one of the ``steps`` steps, as a scan
+    def reference(params, key):  # every step up to the cap, as a scan
         stepper = trainer.make_stepper(env_params, trainer.grounder)
         k_reset, k_run = jax.random.split(key)
-        carry = stepper.reset(k_reset, envs, stagger=False)
+        carry = stepper.reset(k_reset, slots, stagger=False)
 
-        def body(state, k):
-            carry, finished, length = state
-            carry, _, stats, _, _ = stepper.step(params, carry, k, None)
-            return (carry, finished | stats.done, length + ~finished), (stats.done & ~finished, stats.success)
+        def body(carry, t):
+            carry, _, stats, _, _ = stepper.step(params, carry, jax.random.fold_in(k_run, t), None)
+            return carry, (stats.done, stats.done & stats.success, stats.done & stats.failure, stats.kills)
 
-        (_, finished, length), (ends, wins) = jax.lax.scan(
-            body, (carry, jnp.zeros(envs, bool), jnp.zeros(envs, jnp.int32)), jax.random.split(k_run, steps))
-        return finished, length, (ends & wins).sum(0)
+        return jax.lax.scan(body, carry, jnp.arange(cap))[1]
 
-    finished, ref_length, ref_success = reference(params, key)
-    assert bool(finished.all()) and int(ran) == int(ref_length.max()) <= limit  # stopped at the last episode's end
-    np.testing.assert_array_equal(length, ref_length)
-    np.testing.assert_array_equal(success, ref_success)
-    assert (failure <= 1).all() and (kills >= 0).all()
+    done, wins, fails, kill = (np.asarray(a) for a in reference(params, key))
+    want = {name: np.zeros(episodes, int) for name in ("success", "failure", "kills", "length")}
+    ids, next_id, last_end = list(range(slots)), slots, None
+    for t in range(cap):
+        for s in range(slots):
+            e = ids[s]
+            if e < episodes:
+                want["length"][e] += 1
+                want["kills"][e] += kill[t, s]
+                want["success"][e] += wins[t, s]
+                want["failure"][e] += fails[t, s]
+            if done[t, s]:
+                ids[s], next_id = next_id, next_id + 1
+        if last_end is None and all(want["length"][e] and not any(ids[s] == e for s in range(slots))
+                                    for e in range(episodes)):
+            last_end = t + 1
+    assert last_end is not None and int(ran) == last_end  # stopped at the end of the last recorded episode
+    for name, got in (("success", success), ("failure", failure), ("kills", kills), ("length", length)):
+        np.testing.assert_array_equal(got, want[name], err_msg=name)
+    assert (length >= 1).all() and (length <= limit).all() and (success + failure <= 1).all()
+    assert done[:, :].sum() >= episodes  # the queue did start episodes beyond the first three
 
 
 def test_exported_policy_evaluates_as_its_run(tiny_trainer, tmp_path):
