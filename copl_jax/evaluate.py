@@ -40,7 +40,7 @@ COMMAND = cli.Command(
     cli.Key("world_seed", cli.Optional(cli.Int(ge=0)), None, "the terrain pool's seed; null: the run's"),
     cli.Key("out", cli.Optional(cli.Path()), None,
             "file stem of OUT.md and OUT.csv; null: RUN/eval_ENV, or POLICY_eval_ENV beside a policy file"),
-    cli.Key("envs", cli.Int(ge=1), None, "envs run at once, the episodes queued through them; null: "
+    cli.Key("envs", cli.Optional(cli.Int(ge=1)), None, "envs run at once, the episodes queued through them; null: "
             "min(episodes, 25)"),
     cli.Key("progress", cli.Bool(), True, "a progress bar over instructions"),
     examples=("python -m copl_jax.evaluate run=runs/hunting-copl-focal env=hunting_unseen episodes=100",),
