@@ -267,13 +267,13 @@ def _experiment(name: str):
 
 
 def _commands():
-    from copl_jax import plot, show_agent
+    from copl_jax import evaluate, plot, show_agent
     from copl_jax.grounding import evaluate as grounding_evaluate
     from copl_jax.grounding import pretrain
     from copl_jax.world import __main__ as world_main
     from copl_jax.world import show
 
-    return {"plot": plot.COMMAND, "show_agent": show_agent.COMMAND, "world": world_main.COMMAND,
+    return {"plot": plot.COMMAND, "evaluate": evaluate.COMMAND, "show_agent": show_agent.COMMAND, "world": world_main.COMMAND,
             "show": show.COMMAND, "pretrain": cli.Command("pretrain", "", *cli.from_dataclass(
                 pretrain.PretrainConfig, pretrain.PRETRAIN_TYPES)),
             "grounding_evaluate": cli.Command("evaluate", "", *cli.from_dataclass(
@@ -286,6 +286,8 @@ def _commands():
 @pytest.mark.parametrize("command, argv, message", [
     ("plot", ["run=/no/such/run"], "run=/no/such/run: item '/no/such/run': no such directory"),
     ("plot", ["run=.", "smooth=0"], "smooth=0; accepted: an int >= 1"),
+    ("evaluate", ["run=.", "envs=0"], "envs=0; accepted: an int >= 1, or null"),
+    ("evaluate", ["run=.", "episodes=many"], "episodes=many; accepted: an int >= 1"),
     ("show_agent", ["run=.", "env=hunt_dragon"], "env=hunt_dragon; accepted: one of chop_tree, "),
     ("show_agent", ["run=.", "out=agent.png"], "out=agent.png: ends in none of .gif"),
     ("world", ["task=hunt_dragon"], "task=hunt_dragon; accepted: one of chop_tree, "),
