@@ -16,7 +16,7 @@ EPISODES, STEPS = 4, 120
 
 
 def test_target_area_grows_as_distance_shrinks():
-    env, params = make("hunt_cow", render=True, pool_size=4)
+    env, params = make("hunt_cow", pool_size=4)  # render() below draws the frames; the step needs none
 
     def episode(key):
         _, state = env.reset(key, params)

@@ -303,13 +303,19 @@ def test_step_renders_the_next_state_once_and_the_final_frame_on_request():
     env, params = flat_world("hunting", render=True, image_height=6, image_width=8)
     state = scene(env, params, task_id=3, pitch=30.0, mobs=_in_front("chicken"))
     key, action = jax.random.PRNGKey(0), jnp.array([0, ATTACK])
-    obs, new_state, *_, info = jax.jit(env.step)(key, state, action, params)
+
+    @jax.jit  # one program for all four calls: the renderer compiles once, not four times (or runs op by op)
+    def calls(key, state, params):
+        plain = env.step(key, state, action, params)
+        final = env.step(key, state, action, params, final_rgb=True)
+        return plain, final, env.observe(plain[1], params), env.step_env(jax.random.split(key)[0], state, action,
+                                                                         params)
+
+    (obs, new_state, *_, info), (obs2, _, *_, info2), shown, stepped = calls(key, state, params)
     assert int(new_state.step_count) == 0  # the chicken died: the shown frame is the reset state's
-    np.testing.assert_array_equal(obs.rgb, env.observe(new_state, params).rgb)
+    np.testing.assert_array_equal(obs.rgb, shown.rgb)
     assert info["final_observation"].rgb is None
-    obs2, _, *_, info2 = jax.jit(env.step, static_argnames="final_rgb")(key, state, action, params, final_rgb=True)
     np.testing.assert_array_equal(obs2.rgb, obs.rgb)
-    stepped = env.step_env(jax.random.split(key)[0], state, action, params)
     np.testing.assert_array_equal(info2["final_observation"].rgb, stepped[0].rgb)
     assert not np.array_equal(info2["final_observation"].rgb, obs.rgb)  # the dead chicken's frame vs a new world
 
