@@ -11,7 +11,7 @@ Losses (weights in ``PretrainConfig``):
   ``score = scale * max_patches cos(patch_emb, word_emb) + bias``, and a sigmoid loss against the image-level
   labels from the segmentation (words covering a sliver are left out). Word embeddings are the mean of a few
   random templates each step, so the 85-template ensemble used at test time is what training saw on average.
-  In probes (shared/REFERENCE.md) this is what makes the patch map localise; CLIP alone does not.
+  In probes (docs/history.md) this is what makes the patch map localise; CLIP alone does not.
 - ``readout``: the same multiple-instance idea on the confidence map's own quantity, the per-patch softmax over
   all vocabulary words: a present word must win some patch, an absent one none (``readout_mil_loss``).
 - ``explain``: every patch must be explained by a word of its image: minus the log of the softmax mass on the

@@ -62,7 +62,7 @@ class ViTConfig:
 
 
 # Named sizes. Both "/p4" at 40x64 and "/p8" at 80x128 give the paper's 10 x 16 map; "40x64/p8" is the cheap 5 x 8
-# grid (4-8x fewer FLOPs, see shared/REFERENCE.md "Probes on this machine").
+# grid (4-8x fewer FLOPs, docs/grounding.md has the measurements).
 VIT_CONFIGS: dict[str, ViTConfig] = {
     "40x64/p4": ViTConfig(image_hw=(40, 64), patch=4, width=96, depth=3, heads=4),
     "40x64/p8": ViTConfig(image_hw=(40, 64), patch=8, width=96, depth=3, heads=4),

@@ -204,8 +204,8 @@ def biome_pools(seed: int, biomes: Sequence[int], shape: tuple[int, int, int], p
     return _seeded_pools(np.int32(seed), np.asarray(biomes, np.int32), shape, pool_size)
 
 
-# Run once per process: XLA's backend optimisation (level 0 here) took 7.0 s of compiling for 0.4 s of work;
-# at level 0 it compiles in 2.3 s and runs in 0.8 s, with the same worlds.
+# Run once per process: at XLA's default backend optimisation the compile costs several times the work it saves;
+# level 0 makes the same worlds (docs/world.md has the figures).
 _ONCE = {"xla_backend_optimization_level": 0}
 
 
