@@ -2,7 +2,7 @@
 and 4x the pixels, next to Craftax-Classic-Pixels (random policy, 64 envs) in the same interleaved run; and how many
 pixels tall a chicken is at 7 and 10 blocks at each resolution.
 
-    python benchmarks/bench_render.py [--envs 64] [--frames 8] [--repeats 5] [--task hunting]
+    python -m benchmarks.bench_render [--envs 64] [--frames 8] [--repeats 5] [--task hunting]
 
 Each timed call renders ``--frames`` batches inside one jitted scan (the view turns between them, outputs are summed
 so nothing is optimised away). States come from a short random-policy rollout, so views and animals vary.
@@ -15,22 +15,19 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from common import machine, uniform_multidiscrete, write_results  # noqa: E402
-from copl_jax.world import ACTION_DIMS, make  # noqa: E402
-from copl_jax.world.classes import CLASS  # noqa: E402
-from copl_jax.world.render import render  # noqa: E402
-from copl_jax.world.state import EnvParams  # noqa: E402
+from benchmarks.common import machine, uniform_multidiscrete, write_results
+from copl_jax.world import ACTION_DIMS, make
+from copl_jax.world.blocks import BLOCK
+from copl_jax.world.classes import CLASS
+from copl_jax.world.mob_types import MOB
+from copl_jax.world.render import render
+from copl_jax.world.state import EnvParams
 
 DEFAULT_HW = (EnvParams.__dataclass_fields__["image_height"].default,
               EnvParams.__dataclass_fields__["image_width"].default)
@@ -124,20 +121,39 @@ def timed(fns: dict, frames: dict, repeats: int) -> dict:
     return out
 
 
-def chicken_heights(resolutions_: dict, distances=(7.0, 10.0)) -> dict:
-    """Rows covered by a chicken (height 0.7) standing ``distance`` blocks ahead on flat grass, eyes level."""
-    from scenes import flat_world, make_params, make_state
+def chicken_scene(state, distance: float, ground: int = 4):
+    """``state`` (one env's) turned into flat grass (bedrock, stone, dirt, grass at y = ground - 1) with the agent
+    at (24.5, ground, 10.5) looking along +z with the eyes level, and one chicken ``distance`` blocks ahead: every
+    other animal and drop gone. Only the fields the renderer reads are set."""
+    blocks = np.zeros(state.blocks.shape, np.uint8)
+    blocks[:, 0] = BLOCK["bedrock"]
+    blocks[:, 1 : ground - 2] = BLOCK["stone"]
+    blocks[:, ground - 2 : ground - 1] = BLOCK["dirt"]
+    blocks[:, ground - 1] = BLOCK["grass"]
+    n = state.mobs.kind.shape[0]
+    first = np.arange(n) == 0
+    mobs = state.mobs.replace(
+        kind=jnp.asarray(np.where(first, MOB["chicken"], -1), jnp.int32),
+        pos=jnp.asarray(np.where(first[:, None], [24.5, ground, 10.5 + distance], 0.0), jnp.float32),
+        heading=jnp.asarray(np.where(first, 90.0, 0.0), jnp.float32),
+        alive=jnp.asarray(first), sheared=jnp.zeros(n, bool))
+    agent = state.agent.replace(pos=jnp.asarray([24.5, ground, 10.5], jnp.float32), yaw=jnp.float32(0.0),
+                                pitch=jnp.float32(0.0))
+    drops = state.drops.replace(alive=jnp.zeros_like(state.drops.alive))
+    return state.replace(blocks=jnp.asarray(blocks), agent=agent, mobs=mobs, drops=drops)
 
+
+def chicken_heights(state, params, resolutions_: dict, distances=(7.0, 10.0)) -> dict:
+    """Rows covered by a chicken (height 0.7) standing ``distance`` blocks ahead on flat grass, eyes level, in a
+    scene made from one env's ``state``."""
     out = {}
     for label, (h, w) in resolutions_.items():
-        params = make_params(h, w)
+        params_hw = params.replace(image_height=h, image_width=w)
         f = jax.jit(render)
         for d in distances:
-            chicken = [("chicken", (24.5, 4.0, 10.5 + d), 90.0)]
-            state = make_state(flat_world((48, 16, 48), 4), (24.5, 4.0, 10.5), mobs=chicken)
-            seg = np.asarray(f(state, params)[1])
+            seg = np.asarray(f(chicken_scene(state, d), params_hw)[1])
             rows = np.nonzero((seg == CLASS["chicken"]).any(axis=1))[0]
-            focal = (h / 2) / np.tan(np.radians(params.vertical_fov / 2))
+            focal = (h / 2) / np.tan(np.radians(params_hw.vertical_fov / 2))
             out[f"{h}x{w} @ {d:g}"] = {"rows": int(rows.size), "pinhole_estimate": round(float(0.7 * focal / d), 2)}
     return out
 
@@ -164,12 +180,12 @@ def main():
                                                                     lambda: next(keys))
         frames["Craftax-Classic-Pixels env steps (random policy)"] = args.envs * args.craftax_steps
     rows = timed(fns, frames, args.repeats)
-    heights = chicken_heights(resolutions())
+    heights = chicken_heights(jax.tree.map(lambda x: x[0], states), params, resolutions())
 
     lines = [
         f"Renderer throughput: {args.envs} envs vmapped, jitted, {args.frames} batched frames per timed call, states "
         f"from a 30-step random rollout of task {args.task}; median of {args.repeats} interleaved runs.", "",
-        f"Machine: {machine()}. Command: `python benchmarks/bench_render.py --envs {args.envs} --frames {args.frames} "
+        f"Machine: {machine()}. Command: `python -m benchmarks.bench_render --envs {args.envs} --frames {args.frames} "
         f"--repeats {args.repeats}`", "",
         "| what | frames/s (wall, median) | frames/s (CPU-time x cores, median) | wall runs | first call s |",
         "|---|---|---|---|---|"]

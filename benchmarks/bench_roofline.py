@@ -3,7 +3,7 @@ measured frames/s at 64 frames a batch, and the fraction of peak it reaches; plu
 (``jax.nn.dot_product_attention`` instead of the shipped head-major ``layers.attention``, bf16 params and activations,
 the batch as ``lax.map`` over small chunks, a bigger batch), each checked against the shipped fp32 output.
 
-    python benchmarks/bench_roofline.py [--batch 64] [--repeats 5] [--calls 8] [--matmul 2048]
+    python -m benchmarks.bench_roofline [--batch 64] [--repeats 5] [--calls 8] [--matmul 2048]
 
 The grounding forward is what stage (c) of bench_stages.py runs on every frame: ``clip.encode_frames`` (ViT with
 the MaskCLIP readout, then the temporal model on every patch), ``task_confidence_maps`` for each frame's task
@@ -13,8 +13,8 @@ attention swap patches ``copl_jax.grounding.layers.attention`` while tracing, bf
 ``flax.linen.intercept_methods``, every module's floating inputs. Each timed run is ``--calls`` calls; the median of
 ``--repeats`` interleaved runs is reported, as wall-clock rate and as CPU-time x cores rate (the steadier figure
 on a machine shared with other jobs; on an accelerator it is meaningless and the wall rate is the one to read).
-If ``copl_jax.train`` provides ``bench_flops`` (see ``train_flops`` below), the training program's FLOPs per env
-step are added. Writes benchmarks/results/roofline.{json,md}.
+The training program's FLOPs per env step are added (``train_flops`` below, from the loop-free programs of
+``benchmarks.train_programs.flops_programs``). Writes benchmarks/results/roofline.{json,md}.
 """
 
 from __future__ import annotations
@@ -23,18 +23,14 @@ import argparse
 import contextlib
 import os
 import statistics
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import flax.linen as nn  # noqa: E402
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from common import compile_timed, fmt_bytes, machine, write_results, xla_flops, xla_memory  # noqa: E402
+from benchmarks.common import compile_timed, fmt_bytes, machine, write_results, xla_flops, xla_memory
 
 
 # ------------------------------------------------------------------------------------------------- timing
@@ -72,8 +68,8 @@ def matmul_fns(n: int) -> dict:
 # ------------------------------------------------------------------------------------------------- variants
 @contextlib.contextmanager
 def dpa_attention():
-    """While tracing: the model's ``layers.attention`` becomes ``jax.nn.dot_product_attention`` (what it ran before
-    session 8), to keep the comparison in every run."""
+    """While tracing: the model's ``layers.attention`` becomes ``jax.nn.dot_product_attention`` (the generic
+    kernel the head-major layout is measured against), to keep the comparison in every run."""
     from copl_jax.grounding import layers
 
     original = layers.attention
@@ -161,19 +157,13 @@ def analytic_vit_flops(cfg) -> float:
 
 
 def train_flops():
-    """Hook: ``copl_jax.train.bench_flops() -> {label: (jitted fn, args, env_steps)}`` whose programs have no
-    loops around the per-step work (XLA's cost analysis counts a loop body once), e.g. one vmapped rollout step
-    and one PPO minibatch update; returns {label: FLOPs per env step}, or {} while the trainer does not exist."""
-    try:
-        from copl_jax import train  # noqa: PLC0415
-    except ModuleNotFoundError as e:
-        if e.name == "copl_jax.train":
-            return {}
-        raise
-    if not hasattr(train, "bench_flops"):
-        return {}
+    """{label: FLOPs per env step} of the training program, from ``train_programs.flops_programs() -> {label:
+    (jitted fn, args, env_steps)}``, whose programs have no loops around the per-step work (XLA's cost analysis
+    counts a loop body once): the grounding forward of one step, the policy forward, one PPO minibatch update."""
+    from benchmarks.train_programs import flops_programs
+
     out = {}
-    for label, (fn, args, env_steps) in train.bench_flops().items():
+    for label, (fn, args, env_steps) in flops_programs().items():
         compiled, _ = compile_timed(fn, *args)
         flops = xla_flops(compiled)
         out[label] = None if flops is None else flops / env_steps
@@ -261,7 +251,7 @@ def main():
 
     lines = [
         "# Roofline of the grounding forward", "",
-        f"Machine: {machine()}. Command: `python benchmarks/bench_roofline.py --batch {args.batch} --big-batch "
+        f"Machine: {machine()}. Command: `python -m benchmarks.bench_roofline --batch {args.batch} --big-batch "
         f"{args.big_batch} --chunks {args.chunks} --repeats {args.repeats} --calls {args.calls} --matmul "
         f"{args.matmul}`", "",
         f"Median of {args.repeats} interleaved runs. CPU-time x cores rates are the steadier estimate on a shared CPU.",
@@ -290,7 +280,8 @@ def main():
                      f"{r['gflops_wall'] or float('nan'):,.0f} | {frac} | {diff} | {agree} | "
                      f"{fmt_bytes((i['xla_memory'] or {}).get('temp'))} | {i['lower_s'] + i['compile_s']:.1f} |")
     if trainer:
-        lines += ["", "Training program, XLA FLOPs per env step (from `copl_jax.train.bench_flops`):", "",
+        lines += ["", "Training program, XLA FLOPs per env step (from `benchmarks.train_programs.flops_programs`):",
+                  "",
                   "| program | MFLOP per env step |", "|---|---|"]
         lines += [f"| {k} | {v / 1e6:,.1f} |" if v else f"| {k} | n/a |" for k, v in trainer.items()]
     lines += ["", "Goal (issue 6): at least 35% of the measured fp32 matmul peak in the grounding forward.", ""]
@@ -303,12 +294,10 @@ def main():
         "train_flops_per_env_step": trainer, "trainer_chunk": trainer_chunk()}, md)
 
 
-def trainer_chunk() -> int | None:
-    """Frames per grounding call in the trainer's rollout (None without ``copl_jax.train``)."""
-    try:
-        from copl_jax.train.rollout import GROUNDING_CHUNK
-    except Exception:  # noqa: BLE001
-        return None
+def trainer_chunk() -> int:
+    """Frames per grounding call in the trainer's rollout (at most)."""
+    from copl_jax.train.rollout import GROUNDING_CHUNK
+
     return GROUNDING_CHUNK
 
 

@@ -1,7 +1,7 @@
 """How cost grows: env steps/s and memory against env count, resolution (1x, 2x, 4x pixels), ViT width/depth and
 world size, one factor at a time from the default (64 envs, 40x64, the shipped ViT, 64 x 64 world).
 
-    python benchmarks/bench_scaling.py [--factors envs,resolution,vit,world] [--stage grounding] [--repeats 3]
+    python -m benchmarks.bench_scaling [--factors envs,resolution,vit,world] [--stage grounding] [--repeats 3]
 
 Env count, resolution and world size time a whole stage of bench_stages.py (``--stage``: world, render or
 grounding = world + render + grounding forward; random policy, auto-reset, task set hunting). At 2x and 4x pixels
@@ -17,12 +17,10 @@ its own default point, so each row's ratio to the default holds on a noisy machi
 from __future__ import annotations
 
 import argparse
-import os
 import dataclasses
+import os
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 if "rss" in sys.argv or "--measure-one" in sys.argv:
     # peak-memory children beside a parent: on a GPU neither may grab 75% of the device up front
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
@@ -31,13 +29,14 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bench_stages import BUILDERS, grounding_rollout, scan_steps  # noqa: E402
-from common import (child_measure, compile_note, memory_cell, interleaved_compiled, key_args, machine,  # noqa: E402
-                    max_rss_bytes, memory_in_subprocess, print_child_result, write_results)
+from benchmarks.bench_stages import BUILDERS, grounding_rollout, load_grounding, scan_steps  # noqa: E402
+from benchmarks.common import (child_measure, compile_note, interleaved_compiled, key_args, machine,  # noqa: E402
+                               max_rss_bytes, memory_cell, memory_in_subprocess, print_child_result, write_results)
 from copl_jax.grounding.vit import DEFAULT_VIT, VIT_CONFIGS, ViTConfig  # noqa: E402
 
 BASE = {"envs": 64, "resolution": "1x", "world": 64}
-RESOLUTIONS = {"1x": (40, 64), "2x": (56, 90), "4x": (80, 128)}  # as bench_world_render.py / bench_render.py
+MODULE = "benchmarks.bench_scaling"  # what --memory rss runs again, once per configuration
+RESOLUTIONS = {"1x": (40, 64), "2x": (56, 90), "4x": (80, 128)}  # as bench_render.py
 
 
 def padded(hw, patch):
@@ -81,8 +80,6 @@ def vit_point(vit: ViTConfig, batch: int):
     """(jitted fn, args_fn, frames per call): the grounding forward alone on random frames, fresh weights."""
     from copl_jax.grounding import clip
     from copl_jax.grounding.confidence import denoise
-
-    from bench_stages import load_grounding
 
     gparams = load_grounding(vit)
     words = clip.target_embeddings(gparams, ["cow", "sheep", "pig", "chicken"])
@@ -208,11 +205,11 @@ def main():
         for label, r in rows.items():
             r["x_default"] = r["rate"] / base
             if args.memory == "rss":
-                r["subprocess"] = memory_in_subprocess(__file__, label, child_args(args))
+                r["subprocess"] = memory_in_subprocess(MODULE, label, child_args(args))
         results[factor] = rows
 
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
-    command = "python benchmarks/bench_scaling.py " + " ".join(
+    command = "python -m benchmarks.bench_scaling " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "measure_one")
     lines = ["# How cost grows", "", f"Machine: {machine()}. Command: `{command}`", "",
              f"Median of {args.repeats} interleaved runs per group; each group is timed with its own default point."

@@ -1,7 +1,9 @@
 """Stage throughput: env steps/s of each stage of the COPL loop at 1, 8, 64 and 256 envs, default resolution,
-next to Craftax-Classic-Symbolic and Craftax-Classic-Pixels (random policy, 64 envs) in the same interleaved run.
+next to Craftax-Classic-Symbolic and Craftax-Classic-Pixels (random policy, 64 envs) and a whole pixel PPO trainer
+on Craftax-Classic-Pixels (64 envs) in the same interleaved run.
 
-    python benchmarks/bench_stages.py [--envs 1,8,64,256] [--env-steps 2048] [--repeats 3] [--memory xla]
+    python -m benchmarks.bench_stages [--envs 1,8,64,256] [--env-steps 2048] [--repeats 3] [--memory xla]
+        [--craftax-ppo-envs 64] [--craftax-ppo-config epochs=8,...] [--no-craftax] [--no-craftax-ppo]
 
 Stages (task set ``hunting``, random policy, auto-reset, everything in one jitted ``lax.scan`` of vmapped steps):
   world      (a) the world step only (no rendering)
@@ -11,12 +13,19 @@ Stages (task set ``hunting``, random policy, auto-reset, everything in one jitte
              model), ``task_confidence_maps`` for the env's task target, ``confidence.denoise``; shipped weights,
              target embeddings computed once outside the step; in slices of the trainer's ``GROUNDING_CHUNK`` envs
              (``lax.map``), as the rollout runs it
-  rollout    (d) + focal reward and policy forward: the full rollout          } hooks, from ``copl_jax.train``
-  train      (e) the full training program (rollout + PPO update)            } when it exists (see ``HOOKS``)
+  rollout    (d) + focal reward and policy forward: the full rollout          } the trainer's own programs
+  train      (e) the full training program (rollout + PPO update)            } (benchmarks/train_programs.py)
   grounding-chunkN  experiment, not in the default list: (c) with the forward as ``lax.map`` over N-env slices
              (grounding-chunk0: the whole batch in one forward)
   train:K=V+K=V  experiment: (e) with the trainer's config changed by these ``key=value`` overrides (e.g.
              ``train:ppo.epochs=4``), timed beside ``train`` in the same run
+  world:K=V+K=V, render:K=V+K=V  experiment: (a) or (b) with another task set (``task=harvest``) or other
+             ``make`` settings (``render:image_height=80+image_width=128``: 4x the pixels), timed beside the default
+
+Beside the stages, unless --no-craftax: Craftax-Classic-Symbolic and -Pixels, random policy, 64 envs (the
+environments' speed), and "Craftax-Classic-Pixels PPO" at --craftax-ppo-envs (a whole trainer in PureJaxRL's
+shape, benchmarks/craftax_ppo.py: one call = one update, the same env steps per call as stage (e) at that env
+count, so the table compares a trainer with a trainer; --no-craftax-ppo leaves it out).
 
 Each timed call runs about ``--env-steps`` env steps (scan length ``env_steps // envs``, clamped to
 [--min-steps, --max-steps]). Reported per configuration: median env steps/s over ``--repeats`` interleaved runs,
@@ -31,12 +40,11 @@ Writes benchmarks/results/stages.{json,md}.
 from __future__ import annotations
 
 import argparse
-import os
+import dataclasses
 import importlib
+import os
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 if "rss" in sys.argv or "--measure-one" in sys.argv:
     # peak-memory children beside a parent: on a GPU neither may grab 75% of the device up front
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
@@ -44,22 +52,25 @@ if "rss" in sys.argv or "--measure-one" in sys.argv:
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from common import (child_measure, compile_note, memory_cell, craftax_rollout, interleaved_compiled,  # noqa: E402
-                    key_args, machine, max_rss_bytes, memory_in_subprocess, print_child_result, random_rollout,
-                    uniform_multidiscrete, write_results)
+from benchmarks.common import (child_measure, compile_note, craftax_rollout, interleaved_compiled,  # noqa: E402
+                               key_args, machine, max_rss_bytes, memory_cell, memory_in_subprocess,
+                               print_child_result, random_rollout, round_steps, uniform_multidiscrete,
+                               write_results)
 from copl_jax.grounding.vit import VIT_CONFIGS  # noqa: E402
 from copl_jax.world import ACTION_DIMS, make  # noqa: E402
 
+MODULE = "benchmarks.bench_stages"  # what --memory rss runs again, once per configuration
 TASK = "hunting"
 CRAFTAX_ENVS = 64
 BASE_STAGES = ("world", "render", "grounding")
-HOOK_STAGES = ("rollout", "train")
+TRAINER_STAGES = ("rollout", "train")
 CRAFTAX = {"Craftax-Classic-Symbolic": ("Craftax-Classic-Symbolic-v1", False),
            "Craftax-Classic-Pixels": ("Craftax-Classic-Pixels-v1", True)}
+CRAFTAX_PPO = "Craftax-Classic-Pixels PPO"  # rows "Craftax-Classic-Pixels PPO @ N envs"
 
 
 # ------------------------------------------------------------------------------------------------- stages (a)-(c)
-FINAL_RGB = [False]  # set by --final-rgb: stages (b) and (c) also render each pre-reset frame (the old double render)
+FINAL_RGB = [False]  # set by --final-rgb: stages (b) and (c) also render each pre-reset frame (two renders a step)
 
 
 def _make(task, **make_kw):
@@ -87,6 +98,34 @@ def render_rollout(num_envs: int, num_steps: int, task: str = TASK, **make_kw):
     """(b) jitted (key) -> scalar: world step with first-person RGB in every observation, observations consumed."""
     env, params = _make(task, render=True, **make_kw)
     return random_rollout(env, params, num_envs, num_steps, uniform_multidiscrete(ACTION_DIMS), consume_obs=True)
+
+
+def variant_settings(stage: str, spec: str) -> tuple[str, dict]:
+    """``"task=harvest+image_height=80"`` -> (task set, ``make`` overrides) for a ``world:...``/``render:...`` stage;
+    values take the type of the ``WorldConfig`` field they set."""
+    from copl_jax.world.env import WorldConfig
+
+    types = {f.name: type(f.default) for f in dataclasses.fields(WorldConfig)
+             if f.name != "render" and type(f.default) in (bool, int, float, str)}
+    task, settings = TASK, {}
+    for item in filter(None, spec.split("+")):
+        key, sep, value = item.partition("=")
+        if not sep or (key != "task" and key not in types):
+            raise SystemExit(f"stage {stage!r}: {item!r}; accepted: task=TASK_SET or KEY=VALUE with KEY one of "
+                             f"{', '.join(sorted(types))}")
+        if key == "task":
+            task = value
+        elif types[key] is bool:
+            if value not in ("true", "false"):
+                raise SystemExit(f"stage {stage!r}: {item!r}; accepted: {key}=true or {key}=false")
+            settings[key] = value == "true"
+        else:
+            try:
+                settings[key] = types[key](value)
+            except ValueError:
+                kind = {int: "an integer", float: "a number"}.get(types[key], "a string")
+                raise SystemExit(f"stage {stage!r}: {item!r}; accepted: {kind} for {key}") from None
+    return task, settings
 
 
 def load_grounding(vit_config=None, seed: int = 0):
@@ -160,25 +199,22 @@ def grounding_rollout(num_envs: int, num_steps: int, task: str = TASK, gparams=N
     return jax.jit(run)
 
 
-# ------------------------------------------------------------------------------------------------- hooks (d), (e)
-# The trainer's author fills these in once ``copl_jax.train`` exists. Contract of a hook:
-#     hook(num_envs: int, num_steps: int) -> (jitted fn, args_fn, env_steps_per_call)
-# where ``fn(*args_fn(i))`` runs the stage for about ``num_envs * num_steps`` env steps and returns any array
-# (it is block_until_ready'd); ``args_fn(i)`` gives the arguments of call i (e.g. ``common.key_args``: a fresh
-# PRNG key; or a train state and a key), and ``env_steps_per_call`` is the exact count (for "train": rollout
-# length x envs x updates per call). Return None to skip (e.g. env count unsupported). Keep the setup (params,
-# optimiser state, target embeddings) outside fn, as the trainer does. ``fn`` is compiled ahead of time with
-# ``fn.lower(*args_fn(0)).compile()``, so it must be a ``jax.jit`` function. First-call time is the
-# "command to first update" figure only for "train".
+# ------------------------------------------------------------------------------------------------- (d), (e)
+# Every stage builder returns (jitted fn, args_fn, env_steps_per_call), where ``fn(*args_fn(i))`` runs the stage
+# for about ``num_envs * num_steps`` env steps and returns any array (it is block_until_ready'd); ``args_fn(i)``
+# gives the arguments of call i (``common.key_args``: a fresh PRNG key; or a train state with a fresh key), and
+# ``env_steps_per_call`` is the exact count (for "train": rollout length x envs). The setup (params, optimiser
+# state, target embeddings) stays outside fn, as in the trainer. ``fn`` is compiled ahead of time with
+# ``fn.lower(*args_fn(0)).compile()``, so it must be a ``jax.jit`` function. None: the stage is skipped.
 
 TRAIN_IMPORT_ERROR: list[str] = []
 
 
-def _train_module():
-    """``copl_jax.train`` if it imports (None otherwise, the reason kept in TRAIN_IMPORT_ERROR for the table: a
-    trainer that is missing or half-edited must not stop stages (a)-(c))."""
+def _train_programs():
+    """``benchmarks.train_programs`` if the trainer imports (None otherwise, the reason kept in TRAIN_IMPORT_ERROR
+    for the table: a trainer that is half-edited must not stop stages (a)-(c))."""
     try:
-        return importlib.import_module("copl_jax.train")
+        return importlib.import_module("benchmarks.train_programs")
     except Exception as e:  # noqa: BLE001
         if not TRAIN_IMPORT_ERROR:
             TRAIN_IMPORT_ERROR.append(f"{type(e).__name__}: {e}")
@@ -203,25 +239,30 @@ def fresh_weights_dir(name: str) -> str:
     return directory
 
 
-def rollout_hook(num_envs: int, num_steps: int):
+def rollout_stage(num_envs: int, num_steps: int):
     """(d) world + render + grounding + focal reward + policy forward (PPO-GRU acting), no update: the trainer's
-    ``bench_rollout`` (default config: hunting, shipped grounding weights, focal reward)."""
-    train = _train_module()
-    if train is None or not hasattr(train, "bench_rollout"):
-        return None
-    return train.bench_rollout(num_envs, num_steps, FRESH_VIT[1])
+    rollout (default config: hunting, shipped grounding weights, focal reward)."""
+    programs = _train_programs()
+    return None if programs is None else programs.rollout_program(num_envs, num_steps, FRESH_VIT[1])
 
 
-def train_hook(num_envs: int, num_steps: int, overrides: tuple[str, ...] = ()):
+def train_stage(num_envs: int, num_steps: int, overrides: tuple[str, ...] = ()):
     """(e) the full training program: ``num_steps`` is the rollout length; one call = one PPO update (rollout scan
-    + GAE + PPO epochs), the trainer's ``bench_train``; ``overrides``: config changes (stage ``train:k=v+k=v``)."""
-    train = _train_module()
-    if train is None or not hasattr(train, "bench_train"):
-        return None
-    return train.bench_train(num_envs, num_steps, FRESH_VIT[1], overrides)
+    + GAE + PPO epochs); ``overrides``: config changes (stage ``train:k=v+k=v``)."""
+    programs = _train_programs()
+    return None if programs is None else programs.train_program(num_envs, num_steps, FRESH_VIT[1], overrides)
 
 
-HOOKS = {"rollout": rollout_hook, "train": train_hook}
+def craftax_ppo_stage(num_envs: int, num_steps: int, ppo_config: str = ""):
+    """A PureJaxRL-shaped pixel PPO trainer on Craftax-Classic-Pixels: one call = one update of ``num_envs`` x the
+    rollout length stage (e) runs at this env count; ``ppo_config``: "KEY=VALUE,..." changes to its defaults."""
+    from benchmarks import craftax_ppo
+
+    cfg = craftax_ppo.parse_overrides(ppo_config)
+    return craftax_ppo.bench_program(num_envs, round_steps(num_envs, num_steps), cfg)
+
+
+TRAINER_BUILDERS = {"rollout": rollout_stage, "train": train_stage}
 BUILDERS = {"world": world_rollout, "render": render_rollout, "grounding": grounding_rollout}
 
 
@@ -230,7 +271,7 @@ def scan_steps(num_envs: int, env_steps: int, lo: int, hi: int) -> int:
 
 
 def build(label: str, args):
-    """label -> (jitted fn, args_fn, env steps per call), or None (a hook with nothing behind it)."""
+    """label -> (jitted fn, args_fn, env steps per call), or None (the trainer's programs did not import)."""
     if label in CRAFTAX:
         name, pixels = CRAFTAX[label]
         steps = scan_steps(CRAFTAX_ENVS, args.env_steps, args.min_steps, args.max_steps)
@@ -238,10 +279,16 @@ def build(label: str, args):
     stage, envs = label.split(" @ ")
     envs = int(envs.split()[0])
     steps = scan_steps(envs, args.env_steps, args.min_steps, args.max_steps)
-    if stage in HOOKS:
-        return HOOKS[stage](envs, steps)
+    if stage == CRAFTAX_PPO:
+        return craftax_ppo_stage(envs, steps, args.craftax_ppo_config)
+    if stage in TRAINER_BUILDERS:
+        return TRAINER_BUILDERS[stage](envs, steps)
     if stage.startswith("train:"):  # a trade-off timed beside the default: "train:ppo.epochs=4+final_slots=2"
-        return train_hook(envs, steps, tuple(stage[len("train:"):].split("+")))
+        return train_stage(envs, steps, tuple(stage[len("train:"):].split("+")))
+    if stage.startswith(("world:", "render:")):  # "world:task=harvest", "render:image_height=80+image_width=128"
+        base, _, spec = stage.partition(":")
+        task, settings = variant_settings(stage, spec)
+        return BUILDERS[base](envs, steps, task, **settings), key_args, envs * steps
     if stage.startswith("grounding"):  # "grounding" (the trainer's chunk) or "grounding-chunkN"
         chunk = int(stage[len("grounding-chunk"):]) if stage != "grounding" else None
         vit = {"vit_config": VIT_CONFIGS[FRESH_VIT[0]]} if FRESH_VIT[0] else {}
@@ -253,21 +300,38 @@ def labels(args) -> list[str]:
     out = [f"{stage} @ {n} envs" for stage in args.stages.split(",") for n in map(int, args.envs.split(","))]
     if not args.no_craftax:
         out += list(CRAFTAX)
+        if not args.no_craftax_ppo:
+            out += [f"{CRAFTAX_PPO} @ {n} envs" for n in map(int, filter(None, args.craftax_ppo_envs.split(",")))]
     return out
 
 
 def child_args(args) -> list[str]:
-    return ["--env-steps", str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps",
-            str(args.max_steps)] + (["--final-rgb"] if args.final_rgb else [])
+    return (["--env-steps", str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps",
+             str(args.max_steps), "--craftax-ppo-config", args.craftax_ppo_config]
+            + (["--final-rgb"] if args.final_rgb else []) + (["--vit", args.vit] if args.vit else []))
+
+
+def trainer_against_trainer(rows: dict) -> dict:
+    """{env count: {"copl_jax": stage (e)'s env steps/s, "craftax_ppo": the Craftax trainer's, "ratio"}} wherever
+    both ran at that env count."""
+    out = {}
+    for label, r in rows.items():
+        if label.startswith(CRAFTAX_PPO + " @ "):
+            n = label.split(" @ ")[1].split()[0]
+            train = rows.get(f"train @ {n} envs")
+            if train:
+                out[n] = {"copl_jax": train["rate"], "craftax_ppo": r["rate"], "ratio": train["rate"] / r["rate"]}
+    return out
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", default="1,8,64,256", help="env counts, comma-separated")
-    parser.add_argument("--stages", default=",".join(BASE_STAGES + HOOK_STAGES),
-                        help="world,render,grounding,rollout,train (hooks without copl_jax.train are skipped); "
-                             "grounding-chunkN: (c) with the forward as lax.map over N-env slices (experiment); "
-                             "train:K=V+K=V: (e) with these config overrides (experiment)")
+    parser.add_argument("--stages", default=",".join(BASE_STAGES + TRAINER_STAGES),
+                        help="world,render,grounding,rollout,train (rollout and train are skipped if the trainer "
+                             "does not import); grounding-chunkN: (c) with the forward as lax.map over N-env "
+                             "slices; train:K=V+K=V: (e) with these config overrides; world:K=V+K=V, "
+                             "render:K=V+K=V: (a), (b) with task=TASK_SET or these make() settings (experiments)")
     parser.add_argument("--env-steps", type=int, default=2048, help="env steps per timed call (about)")
     parser.add_argument("--min-steps", type=int, default=4, help="shortest scan per call")
     parser.add_argument("--max-steps", type=int, default=256, help="longest scan per call")
@@ -279,16 +343,29 @@ def main():
                         help="repeat a call within one timed run until it lasts this long (fast accelerators)")
     parser.add_argument("--memory", choices=("xla", "rss"), default="xla",
                         help="xla: compiled memory analysis; rss: also a fresh subprocess per configuration")
-    parser.add_argument("--no-craftax", action="store_true")
+    parser.add_argument("--no-craftax", action="store_true", help="no Craftax rows (baselines and PPO trainer)")
+    parser.add_argument("--craftax-ppo-envs", default="64",
+                        help="env counts of the Craftax-Classic-Pixels PPO trainer, comma-separated")
+    parser.add_argument("--craftax-ppo-config", default="",
+                        help="KEY=VALUE,... changes to the Craftax PPO trainer's defaults, Craftax's baselines' (e.g. "
+                             "epochs=8,minibatches=4: the copl_jax trainer's); see benchmarks/craftax_ppo.py")
+    parser.add_argument("--no-craftax-ppo", action="store_true", help="the Craftax baselines without the trainer")
     parser.add_argument("--final-rgb", action="store_true",
                         help="stages (b), (c): VoxelWorld.step(final_rgb=True), which also renders each pre-reset "
-                             "frame (two renders a step; the library's behaviour before 2026-12-15)")
+                             "frame (two renders a step)")
     parser.add_argument("--vit", default=None, choices=sorted(VIT_CONFIGS),
                         help="stages (c)-(e) with FRESH weights of this image tower (speed only, untrained); results "
                              "go to stages_vit_<name>.{json,md}")
     parser.add_argument("--out", default=None, help="results file stem under benchmarks/results/ (default: stages)")
     parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if not args.no_craftax and not args.no_craftax_ppo:
+        from benchmarks.craftax_ppo import parse_overrides
+
+        try:  # a bad --craftax-ppo-config fails here, before anything compiles
+            parse_overrides(args.craftax_ppo_config)
+        except ValueError as e:
+            parser.error(str(e))
     FINAL_RGB[0] = args.final_rgb
     if args.vit:
         FRESH_VIT[:] = [args.vit, fresh_weights_dir(args.vit)]
@@ -313,7 +390,7 @@ def main():
     rows = interleaved_compiled(fns, args.repeats, args.min_call_s, args.compile_workers)
     if args.memory == "rss":
         for label in fns:
-            rows[label]["subprocess"] = memory_in_subprocess(__file__, label, child_args(args))
+            rows[label]["subprocess"] = memory_in_subprocess(MODULE, label, child_args(args))
 
     sym = rows.get("Craftax-Classic-Symbolic", {}).get("rate")
     pix = rows.get("Craftax-Classic-Pixels", {}).get("rate")
@@ -321,16 +398,21 @@ def main():
         r["x_symbolic"] = r["rate"] / sym if sym else None
         r["x_pixels"] = r["rate"] / pix if pix else None
 
-    command = (f"python benchmarks/bench_stages.py --envs {args.envs} --stages {args.stages} --env-steps "
+    versus = trainer_against_trainer(rows)
+    craftax = (" --no-craftax" if args.no_craftax else " --no-craftax-ppo" if args.no_craftax_ppo else
+               f" --craftax-ppo-envs {args.craftax_ppo_envs}"
+               + (f" --craftax-ppo-config {args.craftax_ppo_config}" if args.craftax_ppo_config else ""))
+    command = (f"python -m benchmarks.bench_stages --envs {args.envs} --stages {args.stages} --env-steps "
                f"{args.env_steps} --repeats {args.repeats} --memory {args.memory} "
-               f"--compile-workers {args.compile_workers}"
+               f"--compile-workers {args.compile_workers}" + craftax
                + (" --final-rgb" if args.final_rgb else "") + (f" --vit {args.vit}" if args.vit else "")
                + (f" --out {args.out}" if args.out else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     lines = [
         f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",
         f"Machine: {machine()}. Command: `{command}`", "",
-        f"Median of {args.repeats} interleaved runs; Craftax baselines at {CRAFTAX_ENVS} envs in the same run."
+        f"Median of {args.repeats} interleaved runs; Craftax baselines (random policy) at {CRAFTAX_ENVS} envs in "
+        "the same run; the Craftax PPO trainer does the same env steps per call as stage (e) at its env count."
         + (f" Programs XLA-compiled {args.compile_workers} at a time (each compile time measured beside the others)."
            if args.compile_workers > 1 else ""), "",
         *([f"Stages (c)-(e) run FRESH, untrained weights of the `{args.vit}` image tower: speed figures only; "
@@ -345,16 +427,20 @@ def main():
         mem = memory_cell(r, args.memory)
         lines.append(f"| {label} | {r['rate']:,.0f} | {xp} | {xs} | {runs} | {compile_note(r)} | "
                      f"{r['first_call_s']:.1f} | {mem} |")
+    if versus:
+        lines += ["", "Trainer against trainer (the same env steps per update): " + "; ".join(
+            f"at {n} envs copl_jax's training program {v['copl_jax']:,.0f} env steps/s, the Craftax-Classic-Pixels "
+            f"PPO trainer {v['craftax_ppo']:,.0f}: **{v['ratio']:.2f}x**" for n, v in versus.items()) + "."]
     if skipped:
         why = f" (import failed: {TRAIN_IMPORT_ERROR[0]})" if TRAIN_IMPORT_ERROR else ""
-        lines += ["", f"Not available yet (hooks waiting for `copl_jax.train.bench_rollout` / `bench_train`{why}): "
-                  + ", ".join(skipped)]
+        lines += ["", f"Not built (the trainer's programs, benchmarks/train_programs.py{why}): " + ", ".join(skipped)]
     lines += ["", "Goals (issue 6): the full training program >= 1.0x Craftax-Classic-Pixels; <= 60 s to the first "
               "update; 256 envs within 8 GB.", ""]
     md = "\n".join(lines)
     print(md)
     stem = args.out or "stages" + (f"_vit_{args.vit.replace('/', '_')}" if args.vit else "")
-    write_results(stem, {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped}, md)
+    write_results(stem, {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped,
+                         "trainer_against_trainer": versus}, md)
 
 
 if __name__ == "__main__":

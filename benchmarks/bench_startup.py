@@ -2,7 +2,7 @@
 (a restart: the persistent cache holds the programs), with the init and chunk programs compiled side by side
 (``Trainer.compile``, the default) or one after the other.
 
-    python benchmarks/bench_startup.py [--env hunting] [--modes cold-parallel,cold-serial,warm] [--repeats 1]
+    python -m benchmarks.bench_startup [--env hunting] [--modes cold-parallel,cold-serial,warm] [--repeats 1]
         [--overrides key=value,...]
 
 Each measurement is a fresh Python process (imports and all), timed by this script from spawn to the end of the
@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-from common import machine, write_results
+from benchmarks.common import machine, write_results
 
 CHILD = r"""
 import json, os, resource, sys, time
@@ -88,7 +88,7 @@ def main():
             print(mode, rows[mode][-1], flush=True)
     phases = ("imports", "trainer", "compile", "init", "first_update")
     lines = [f"# Startup: command to first update (env={args.env}, default config)", "",
-             f"Machine: {machine()}. Command: `python benchmarks/bench_startup.py --env {args.env} --modes "
+             f"Machine: {machine()}. Command: `python -m benchmarks.bench_startup --env {args.env} --modes "
              f"{args.modes} --repeats {args.repeats}" + (f" --overrides {args.overrides}" if args.overrides else "")
              + "`", "",
              "Seconds since the process was spawned at the end of each phase (median over repeats), each program's "

@@ -18,14 +18,17 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-# Where result files go; run_all.py (or you) can point COPL_BENCH_RESULTS elsewhere, e.g. for a smoke run that must
-# not overwrite the committed figures.
-RESULTS = Path(os.environ.get("COPL_BENCH_RESULTS", Path(__file__).resolve().parent / "results"))
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent  # the repository root: ``python -m benchmarks.NAME`` runs from here
+# Where result files go (the suite's, and the probes' beside the probes); run_all.py (or you) can point
+# COPL_BENCH_RESULTS elsewhere, e.g. for a smoke run that must not overwrite the committed figures.
+RESULTS = Path(os.environ.get("COPL_BENCH_RESULTS", HERE / "results"))
+PROBE_RESULTS = Path(os.environ.get("COPL_BENCH_RESULTS", HERE / "probes" / "results"))
 
 
 def machine() -> str:
-    """One line naming the machine the figures came from, with the CPU model (the project's 2-core VM was an Intel
-    CPU with AVX-512 until 2026-12-16 and an AMD EPYC with AVX2 from 2026-12-17: figures of the two do not compare)."""
+    """One line naming the machine the figures came from, with the CPU model (the same VM has run on different
+    CPUs: figures taken on two CPU models do not compare)."""
     dev = jax.devices()[0]
     cpu = platform.processor() or platform.machine()
     try:
@@ -82,10 +85,22 @@ def interleaved_rates(fns: dict, num_envs: dict | int, num_steps: int, repeats: 
     return out
 
 
-def write_results(name: str, payload: dict, markdown: str) -> None:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / f"{name}.json").write_text(json.dumps(payload, indent=2))
-    (RESULTS / f"{name}.md").write_text(markdown)
+def write_results(name: str, payload: dict, markdown: str, folder: Path | None = None) -> None:
+    """``name``.json and ``name``.md in ``folder`` (default RESULTS; the probes pass PROBE_RESULTS)."""
+    folder = RESULTS if folder is None else folder
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{name}.json").write_text(json.dumps(payload, indent=2))
+    (folder / f"{name}.md").write_text(markdown)
+
+
+def round_steps(num_envs: int, num_steps: int, chunk_length: int = 10, minibatches: int = 4) -> int:
+    """The shortest rollout of at least ``num_steps`` steps that the trainer's default PPO config accepts (a
+    multiple of its chunk length whose chunks split into its minibatches): stage (e) runs ``num_envs`` x this env
+    steps a call, and the Craftax PPO stage beside it the same."""
+    steps = max(chunk_length, -(-num_steps // chunk_length) * chunk_length)
+    while (num_envs * steps // chunk_length) % minibatches:
+        steps += chunk_length
+    return steps
 
 
 def uniform_multidiscrete(dims):
@@ -201,13 +216,14 @@ def device_peak_bytes() -> int | None:
     return int(stats.get("peak_bytes_in_use", stats.get("bytes_in_use", 0)))
 
 
-def memory_in_subprocess(script: str, label: str, extra_args: list[str], timeout: float = 900.0) -> dict:
-    """Run ``script --measure-one LABEL extra_args`` in a fresh Python process; it builds and compiles only that
-    configuration, runs it once, and prints one JSON line (``print_child_result``). Returns that dict, or
-    ``{"error": ...}``. A fresh process per configuration gives an honest peak RSS (and device peak)."""
-    cmd = [sys.executable, script, "--measure-one", label, *extra_args]
+def memory_in_subprocess(module: str, label: str, extra_args: list[str], timeout: float = 900.0) -> dict:
+    """Run ``python -m module --measure-one LABEL extra_args`` (from the repository root) in a fresh Python
+    process; it builds and compiles only that configuration, runs it once, and prints one JSON line
+    (``print_child_result``). Returns that dict, or ``{"error": ...}``. A fresh process per configuration gives an
+    honest peak RSS (and device peak)."""
+    cmd = [sys.executable, "-m", module, "--measure-one", label, *extra_args]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), cwd=ROOT)
     except subprocess.TimeoutExpired:
         return {"error": f"timed out after {timeout:.0f} s"}
     for line in reversed(proc.stdout.splitlines()):
@@ -303,8 +319,8 @@ def memory_cell(row: dict, mode: str) -> str:
 
 def craftax_rollout(num_envs: int, num_steps: int, name: str = "Craftax-Classic-Symbolic-v1",
                     consume_obs: bool = False):
-    """Jitted (key) -> scalar: ``num_steps`` auto-resetting random-policy steps of ``num_envs`` Craftax envs (the
-    same rollout as bench_world.py and bench_world_render.py)."""
+    """Jitted (key) -> scalar: ``num_steps`` auto-resetting random-policy steps of ``num_envs`` Craftax envs, the
+    observations consumed with ``consume_obs`` (the pixel baseline must render, as a policy would need)."""
     from craftax.craftax_env import make_craftax_env_from_name
 
     env = make_craftax_env_from_name(name, auto_reset=True)

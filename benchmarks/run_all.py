@@ -1,16 +1,20 @@
-"""Run every benchmark script with settings sized to finish in under 15 minutes on the project's 2-core machine,
-and collect their Markdown into benchmarks/results/summary.md under the machine line.
+"""Run every benchmark of the suite with settings sized to finish in under 15 minutes on the project's 2-core
+machine, and collect their Markdown into benchmarks/results/summary.md under the machine line. From the
+repository root:
 
-    python benchmarks/run_all.py                  # the suite (SUITE below), results in benchmarks/results/
-    python benchmarks/run_all.py --quick          # smoke test: tiny settings, results in /tmp/copl_bench_quick/
-    python benchmarks/run_all.py --only stages,roofline --results /tmp/r
+    python -m benchmarks.run_all                  # the suite (SUITE below), results in benchmarks/results/
+    python -m benchmarks.run_all --quick          # smoke test: tiny settings, results in /tmp/copl_bench_quick/
+    python -m benchmarks.run_all --only stages,roofline --results /tmp/r
+
+SUITE is the supported set: the scripts it names are kept working and their figures current
+(docs/performance.md); benchmarks/probes/ holds one-off questions outside it.
 
 Each script runs in its own process, one after the other (timings never overlap), with its log in
 ``results/logs/``. The scripts share a persistent XLA compilation cache (``--cache-dir``, kept between runs;
 ``--cold`` empties it first, ``--no-cache`` turns it off). The suite compiles about 40 programs, and on the 2-core
 machine compiling them cold takes longer than all the timing together (bench_stages alone: 22 programs, ~13 min),
 so only a run with a warm cache fits the 15-minute goal; the summary says which kind of run it was. Compile times
-marked "(cached)" are cache hits; the honest cold figures come from a ``--cold`` run and from bench_startup.py
+marked "(cached)" are cache hits; the honest cold figures come from a ``--cold`` run and from bench_startup
 (which always uses its own caches: command to first update, cold and warm). bench_stages and bench_scaling compile
 ``COMPILE_WORKERS`` programs at a time in threads (XLA compiles without the GIL), which shortens a cold run but
 measures each compile beside another one. Nothing here is CPU-specific: on a GPU the same command runs the same
@@ -33,34 +37,33 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent  # the children run as ``python -m benchmarks.NAME`` from here
 DEFAULT_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "copl_jax" / "bench_xla"
 COMPILE_WORKERS = str(min(4, os.cpu_count() or 1))
 
-# name -> (script, arguments for the suite, arguments for --quick, result file stem). The order matters: bench_stages
-# first (cold compiles), and scan lengths at 64 envs aligned (8 steps) so later scripts reuse its programs. 512 env
-# steps a call (8 steps at 64 envs; at least 4 steps, so 1,024 at 256 envs; the trainer's rollout rounds up to 10
-# steps): at 1,024 a warm suite took ~18 min (docs/performance.md).
+# name -> (module under benchmarks/, arguments for the suite, arguments for --quick, result file stem). The order
+# matters: bench_stages first (cold compiles), and bench_scaling's default points at the same scan length (8 steps
+# at 64 envs) so that it reuses bench_stages' programs. 512 env steps a call (8 steps at 64 envs; at least 4 steps,
+# so 1,024 at 256 envs; the trainer's rollout, and the Craftax PPO trainer's beside it, round up to 10 steps): at
+# 1,024 a warm suite took ~18 min (docs/performance.md).
 SUITE = {
-    "stages": ("bench_stages.py", ["--envs", "1,8,64,256", "--env-steps", "512", "--repeats", "3",
-                                   "--compile-workers", COMPILE_WORKERS],
-               ["--envs", "2,8", "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "stages"),
-    "roofline": ("bench_roofline.py", ["--repeats", "5", "--calls", "4"],
+    "stages": ("bench_stages", ["--envs", "1,8,64,256", "--env-steps", "512", "--repeats", "3",
+                                "--compile-workers", COMPILE_WORKERS, "--craftax-ppo-envs", "64"],
+               ["--envs", "2,8", "--env-steps", "16", "--min-steps", "2", "--repeats", "1",
+                "--craftax-ppo-envs", "8"], "stages"),
+    "roofline": ("bench_roofline", ["--repeats", "5", "--calls", "4"],
                  ["--repeats", "1", "--calls", "1", "--matmul", "512", "--matmul-calls", "1", "--batch", "8",
                   "--big-batch", "0"], "roofline"),
-    "world": ("bench_world.py", ["--envs", "64", "--steps", "8", "--repeats", "3"],
-              ["--envs", "64", "--steps", "2", "--repeats", "1", "--tasks", "hunting"], "world"),
-    "world_render": ("bench_world_render.py", ["--envs", "64", "--steps", "8", "--repeats", "3"],
-                     ["--envs", "64", "--steps", "2", "--repeats", "1"], "world_render"),
-    "render": ("bench_render.py", ["--envs", "64", "--frames", "8", "--repeats", "3", "--no-craftax"],
+    "render": ("bench_render", ["--envs", "64", "--frames", "8", "--repeats", "3", "--no-craftax"],
                ["--envs", "4", "--frames", "1", "--repeats", "1", "--no-craftax"], "render"),
-    "scaling": ("bench_scaling.py", ["--factors", "envs,resolution,vit,world", "--stage", "render", "--envs",
+    "scaling": ("bench_scaling", ["--factors", "envs,resolution,vit,world", "--stage", "render", "--envs",
                                      "64,256,1024", "--resolutions", "1x,2x,4x", "--world-sizes", "64,128",
                                      "--vits", "64x2,128x3,96x6,96x3/p8,80x128/p8", "--env-steps", "512",
                                      "--repeats", "3", "--compile-workers", COMPILE_WORKERS],
                 ["--factors", "envs,vit", "--stage", "world", "--envs", "8,16", "--vits", "64x2", "--vit-batch", "4",
                  "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "scaling"),
     # its own caches (cold = empty), so its place in the order does not matter
-    "startup": ("bench_startup.py", ["--modes", "cold-parallel,warm"],
+    "startup": ("bench_startup", ["--modes", "cold-parallel,warm"],
                 ["--modes", "cold-parallel", "--overrides", "num_envs=4,ppo.num_steps=10,ppo.minibatches=2,"
                  "ppo.epochs=1"], "startup"),
 }
@@ -69,9 +72,10 @@ SUITE = {
 def machine_line(env) -> str:
     """common.machine() from a child, so this process never initialises a backend (on a GPU it would hold the
     device's memory while the benchmarks run)."""
-    code = f"import sys; sys.path.insert(0, {str(HERE)!r}); import common; print(common.machine())"
+    code = "from benchmarks.common import machine; print(machine())"
     try:
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300,
+                              cwd=ROOT)
         return proc.stdout.strip().splitlines()[-1]
     except Exception as e:  # noqa: BLE001
         return f"unknown ({e})"
@@ -97,10 +101,23 @@ def headline(results: Path) -> list[str]:
             lines.append(f"| {s} | " + " | ".join(cells) + f" | {xp} | {fc} |")
         for c in ("Craftax-Classic-Symbolic", "Craftax-Classic-Pixels"):
             if c in rows:
-                lines.append(f"| {c} (64 envs) | " + " | ".join("-" for _ in envs) +
+                lines.append(f"| {c} (random policy, 64 envs) | " + " | ".join("-" for _ in envs) +
                              f" | {rows[c]['x_pixels']:.2f} | {rows[c]['first_call_s']:.0f} |")
+        # the Craftax pixel PPO trainer: its rate in its env count's column, beside stage (e)'s
+        ppo = {k.split(" @ ")[1].split()[0]: v for k, v in rows.items()
+               if k.startswith("Craftax-Classic-Pixels PPO @ ")}
+        if ppo:
+            first = ppo.get("64") or next(iter(ppo.values()))
+            xp = f"{first['x_pixels']:.2f}" if first.get("x_pixels") else "-"
+            lines.append("| Craftax-Classic-Pixels PPO trainer (PureJaxRL shape) | " + " | ".join(
+                f"{ppo[n]['rate']:,.0f}" if n in ppo else "-" for n in envs) + f" | {xp} | "
+                f"{first['first_call_s']:.0f} |")
+        for n, v in (data.get("trainer_against_trainer") or {}).items():
+            lines += ["", f"Trainer against trainer at {n} envs: copl_jax's training program {v['copl_jax']:,.0f} "
+                      f"env steps/s, the Craftax-Classic-Pixels PPO trainer {v['craftax_ppo']:,.0f}: "
+                      f"**{v['ratio']:.2f}x**."]
         if data.get("skipped"):
-            lines += ["", "Not measured yet (need `copl_jax.train`): " + ", ".join(data["skipped"])]
+            lines += ["", "Not built (the trainer's programs did not import): " + ", ".join(data["skipped"])]
     roof = results / "roofline.json"
     if roof.exists():
         data = json.loads(roof.read_text())
@@ -169,17 +186,17 @@ def main():
     print(cache_state, flush=True)
     try:
         for name in names:
-            script, full, quick, _ = SUITE[name]
-            cmd = [sys.executable, str(HERE / script), *(quick if args.quick else full)]
+            module, full, quick, _ = SUITE[name]
+            cmd = [sys.executable, "-m", f"benchmarks.{module}", *(quick if args.quick else full)]
             print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
             t0 = time.perf_counter()
             with open(results / "logs" / f"{name}.log", "w") as log:
                 try:
-                    rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
+                    rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT,
                                         timeout=args.timeout_min * 60).returncode
                 except subprocess.TimeoutExpired:
                     rc = "timeout"
-            status[name] = (rc, time.perf_counter() - t0, " ".join(["python", f"benchmarks/{script}", *cmd[2:]]))
+            status[name] = (rc, time.perf_counter() - t0, " ".join(["python", *cmd[1:]]))
             print(f"   {'ok' if rc == 0 else f'FAILED ({rc})'} in {status[name][1]:.0f} s "
                   f"(log: {results / 'logs' / f'{name}.log'})", flush=True)
     finally:
@@ -188,7 +205,7 @@ def main():
     total = time.perf_counter() - t_all
 
     lines = ["# Benchmark summary", "", f"Machine: {machine}.", "",
-             f"`python benchmarks/run_all.py{' --quick' if args.quick else ''}` started {started:%Y-%m-%d %H:%M} UTC, "
+             f"`python -m benchmarks.run_all{' --quick' if args.quick else ''}` started {started:%Y-%m-%d %H:%M} UTC, "
              f"took {total / 60:.1f} min (goal: under 15 min on the 2-core machine); {cache_state}.", ""]
     lines += headline(results)
     lines += ["", "| script | status | seconds | command |", "|---|---|---|---|"]

@@ -1,4 +1,4 @@
-"""Hand-built worlds for renderer tests, images and benchmarks: a blocks grid, the agent and its animals and drops.
+"""Hand-built worlds for renderer tests and images: a blocks grid, the agent and its animals and drops.
 
 ``make_state`` fills every WorldState field; ``make_params`` gives EnvParams whose terrain/task arrays are tiny
 placeholders (the renderer reads only the static image fields).

@@ -20,25 +20,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'copl_jax.train' has no attribute {name!r}")
 
 
-# benchmarks/bench_stages.py hook (d)
-def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = None):
-    from copl_jax.train.bench import bench_rollout as hook
-
-    return hook(num_envs, num_steps, grounding_path)
-
-
-# benchmarks/bench_stages.py hook (e)
-def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
-    from copl_jax.train.bench import bench_train as hook
-
-    return hook(num_envs, num_steps, grounding_path, overrides)
-
-
-def bench_flops():  # benchmarks/bench_roofline.py hook: FLOPs per env step of the training program
-    from copl_jax.train.bench import bench_flops as hook
-
-    return hook()
-
-
-__all__ = ["RunConfig", "RunnerState", "Trainer", "bench_flops", "bench_rollout", "bench_train", "compose",
-           "run_config"]
+__all__ = ["RunConfig", "RunnerState", "Trainer", "compose", "run_config"]

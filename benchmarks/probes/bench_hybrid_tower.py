@@ -11,12 +11,12 @@ keeps the 10 x 16 map where the confidence map is read out and mixes tokens on a
 
 Both towers run the trainer's grounding forward (image embedding and per-patch embeddings through the temporal
 model) on 36 frames in chunks of 12, timed in turn; XLA's FLOP count per frame beside. Weights are random: this
-measures what pretraining such a tower could buy in speed, not how well it would ground. Not part of run_all.py
-(docs/performance.md, session 13).
+measures what pretraining such a tower could buy in speed, not how well it would ground. A probe, not part of the
+suite (docs/performance.md).
 
-    python benchmarks/bench_hybrid_tower.py [--repeats 21]
+    python -m benchmarks.probes.bench_hybrid_tower [--repeats 21]
 
-Writes benchmarks/results/hybrid_tower.{json,md}.
+Writes benchmarks/probes/results/hybrid_tower.{json,md}.
 """
 
 from __future__ import annotations
@@ -25,19 +25,16 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import flax.linen as nn  # noqa: E402
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from common import machine, write_results, xla_flops  # noqa: E402
-from copl_jax.grounding.layers import EMBEDDING_INIT, LAYER_NORM_EPS, EncoderBlock  # noqa: E402
-from copl_jax.grounding.temporal import TemporalConfig, TemporalTransformer  # noqa: E402
-from copl_jax.grounding.vit import DEFAULT_VIT, ViT, ViTConfig, _patchify  # noqa: E402
+from benchmarks.common import PROBE_RESULTS, machine, write_results, xla_flops
+from copl_jax.grounding.layers import EMBEDDING_INIT, LAYER_NORM_EPS, EncoderBlock
+from copl_jax.grounding.temporal import TemporalConfig, TemporalTransformer
+from copl_jax.grounding.vit import DEFAULT_VIT, ViT, ViTConfig, _patchify
 
 FRAMES, CHUNK = 36, 12  # the trainer's call at 32 envs: 32 next frames + 4 final-frame slots, in chunks of 12
 
@@ -114,7 +111,7 @@ def main(argv=None) -> dict:
     ratios = np.array(times[base]) / np.array(times[hybrid])
     rows = [{"tower": label, "mflop_per_frame": built[label][2], "ms_per_call": statistics.median(t) * 1e3,
              "frames_per_s": FRAMES / statistics.median(t)} for label, t in times.items()]
-    command = "python benchmarks/bench_hybrid_tower.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m benchmarks.probes.bench_hybrid_tower " + " ".join(argv if argv is not None else sys.argv[1:])
     md = ["## Hybrid grounding tower: speed ceiling (fresh weights)\n",
           f"Machine: {machine()}. Command: `{command.strip()}`\n",
           f"Grounding forward (ViT + temporal model on every patch) on {FRAMES} frames in chunks of {CHUNK}, median "
@@ -129,7 +126,7 @@ def main(argv=None) -> dict:
     payload = {"machine": machine(), "command": command.strip(), "rows": rows,
                "speedup_median": float(q2), "speedup_quartiles": [float(q1), float(q3)],
                "runs_s": times}
-    write_results(args.out, payload, markdown)
+    write_results(args.out, payload, markdown, PROBE_RESULTS)
     return payload
 
 

@@ -1,7 +1,7 @@
-"""Hooks for the benchmarks: the trainer's rollout and its full update as timed, jitted functions
-(benchmarks/bench_stages.py), and its loop-free pieces for XLA's FLOP count (benchmarks/bench_roofline.py).
+"""The trainer's programs as the benchmarks time them: its rollout and its full update as jitted functions
+(stages (d) and (e) of bench_stages.py), and its loop-free pieces for XLA's FLOP count (bench_roofline.py).
 
-``bench_rollout``/``bench_train`` return (jitted fn, args_fn(i) -> args, env steps per call) for one seed of the
+``rollout_program``/``train_program`` return (jitted fn, args_fn(i) -> args, env steps per call) for one seed of the
 default configuration (hunting, focal reward, shipped grounding model, ppo=default shapes) at ``num_envs`` envs.
 """
 
@@ -12,15 +12,9 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from benchmarks.common import round_steps
 from copl_jax.train.config import run_config
 from copl_jax.train.program import Trainer
-
-
-def _round_steps(num_envs: int, num_steps: int, chunk_length: int = 10, minibatches: int = 4) -> int:
-    steps = max(chunk_length, -(-num_steps // chunk_length) * chunk_length)
-    while (num_envs * steps // chunk_length) % minibatches:
-        steps += chunk_length
-    return steps
 
 
 def _config(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
@@ -36,33 +30,33 @@ def _trainer(num_envs: int, num_steps: int, grounding_path: str | None = None,
     return trainer, runner
 
 
-def bench_rollout(num_envs: int, num_steps: int, grounding_path: str | None = None):
+def rollout_program(num_envs: int, num_steps: int, grounding_path: str | None = None):
     """(d) world + render + grounding + focal reward + policy forward, no update; ``grounding_path``: other
     grounding weights than the shipped ones (a directory for ``load_pretrained``)."""
-    steps = _round_steps(num_envs, num_steps)
+    steps = round_steps(num_envs, num_steps)
     trainer, runner = _trainer(num_envs, steps, grounding_path)
     fn = jax.jit(lambda r: trainer.rollout(r)[1].reward.sum())
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
 
 
-def bench_train(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
+def train_program(num_envs: int, num_steps: int, grounding_path: str | None = None, overrides: tuple[str, ...] = ()):
     """(e) the full training program: one PPO update (rollout scan + GAE + epochs x minibatches) per call;
     ``overrides``: command-line ``key=value`` changes to the default config (e.g. ``ppo.epochs=4``), to time a
     trade-off beside the default in the same run."""
-    steps = _round_steps(num_envs, num_steps)  # the default chunk_length and minibatches
+    steps = round_steps(num_envs, num_steps)  # the default chunk_length and minibatches
     trainer, runner = _trainer(num_envs, steps, grounding_path, tuple(overrides))
     fn = jax.jit(lambda r: trainer.update_one(r)[1]["loss"])
     return fn, lambda i: (runner.replace(key=jax.random.PRNGKey(i)),), num_envs * steps
 
 
-def bench_flops(num_envs: int = 32, num_steps: int = 120) -> dict:
+def flops_programs(num_envs: int = 32, num_steps: int = 120) -> dict:
     """{label: (jitted fn, args, env steps)}: the matmul work of one env step of the default training program, as
     loop-free programs (XLA's cost analysis counts a loop body once, so the scanned program cannot be counted
     whole). FLOPs / env steps of the three add up to the program's per env step, minus the world and renderer
     (loops, no matmuls) and the optimiser (per parameter, not per step)."""
     from copl_jax.train.rollout import ground
 
-    cfg = _config(num_envs, _round_steps(num_envs, num_steps))
+    cfg = _config(num_envs, round_steps(num_envs, num_steps))
     trainer = Trainer(cfg)
     runner = trainer.abstract_runner()  # shapes are all a FLOP count needs: nothing runs
     runner = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), runner)  # one seed

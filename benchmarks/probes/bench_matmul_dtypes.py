@@ -10,26 +10,23 @@ its q/k/v/out projections (96 -> 96) and its MLP (96 -> 384 -> 96). Each shape r
   weights, the int32 result scaled back: what an int8 grounding forward would pay per matmul.
 
 Rates are operations per second (2 x M x K x N per call), median of interleaved runs; the last column is the
-best narrow type against fp32 in the same run. Not part of run_all.py (docs/performance.md, session 13).
+best narrow type against fp32 in the same run. A probe, not part of the suite (docs/performance.md).
 
-    python benchmarks/bench_matmul_dtypes.py [--rows 1932] [--repeats 5] [--min-call-s 0.2]
+    python -m benchmarks.probes.bench_matmul_dtypes [--rows 1932] [--repeats 5] [--min-call-s 0.2]
 
-Writes benchmarks/results/matmul_dtypes.{json,md}.
+Writes benchmarks/probes/results/matmul_dtypes.{json,md}.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from common import interleaved_compiled, machine, write_results  # noqa: E402
+from benchmarks.common import PROBE_RESULTS, interleaved_compiled, machine, write_results
 
 # (K, N) of the ViT's matmuls at width 96, MLP ratio 4; plus a square one for the roofline's kind of peak.
 SHAPES = {"q/k/v/out 96 -> 96": (96, 96), "MLP in 96 -> 384": (96, 384), "MLP out 384 -> 96": (384, 96)}
@@ -114,7 +111,7 @@ def main(argv=None) -> dict:
                      "best_narrow_vs_fp32": rates[best] / rates["fp32"]})
         print(f"{name:20s} " + "  ".join(f"{label} {v:6.1f}" for label, v in rates.items()), flush=True)
     labels = list(rows[0]["gops"])
-    command = "python benchmarks/bench_matmul_dtypes.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m benchmarks.probes.bench_matmul_dtypes " + " ".join(argv if argv is not None else sys.argv[1:])
     md = ["## Matmul throughput by operand type\n", f"Machine: {machine()}. Command: `{command.strip()}`\n",
           f"GOP/s (2 x M x K x N per call), median of {args.repeats} interleaved runs.\n",
           "| shape | M x K x N | " + " | ".join(labels) + " | best narrow type / fp32 | relative error: "
@@ -128,7 +125,7 @@ def main(argv=None) -> dict:
     markdown = "\n".join(md) + "\n"
     print(markdown)
     payload = {"machine": machine(), "command": command.strip(), "rows": rows}
-    write_results(args.out, payload, markdown)
+    write_results(args.out, payload, markdown, PROBE_RESULTS)
     return payload
 
 

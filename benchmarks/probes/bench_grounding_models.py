@@ -2,24 +2,21 @@
 of a cheaper model to the shipped one holds on a noisy machine. Each model is a weights directory
 (grounding.npz + manifest.json, as ``pretrain.py export=`` writes); the rest of the config is the same.
 
-    python benchmarks/bench_grounding_models.py --weights mlp2=runs/grounding_mlp2/export [--envs 32]
+    python -m benchmarks.probes.bench_grounding_models --weights mlp2=runs/grounding_mlp2/export [--envs 32]
         [--num-steps 120] [--repeats 3]
 
 The shipped model (``copl_jax/grounding/assets``) is always the first variant. Writes
-benchmarks/results/grounding_models.{json,md} (``--out`` names the stem).
+benchmarks/probes/results/grounding_models.{json,md} (``--out`` names the stem).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
 
-import jax  # noqa: E402
-
-from common import interleaved_compiled, machine, write_results  # noqa: E402
+from benchmarks.common import PROBE_RESULTS, interleaved_compiled, machine, write_results
 
 
 def parse_weights(text: str) -> dict[str, str]:
@@ -62,8 +59,8 @@ def main(argv=None) -> dict:
                                  f"mlp x{image['mlp_ratio']}, temporal mlp x{temporal['mlp_ratio']}"}
     res = interleaved_compiled(fns, repeats=args.repeats)
     base = res["shipped"]["rate"]
-    cmd = (f"python benchmarks/bench_grounding_models.py --weights {args.weights} --envs {args.envs} --num-steps "
-           f"{args.num_steps} --repeats {args.repeats}")
+    cmd = (f"python -m benchmarks.probes.bench_grounding_models --weights {args.weights} --envs {args.envs} "
+           f"--num-steps {args.num_steps} --repeats {args.repeats}")
     lines = [f"# The training program with each grounding model ({args.envs} envs x {args.num_steps} steps per "
              "update, hunting, 8 PPO epochs)", "", f"Machine: {machine()}. Command: `{cmd}`", "",
              f"Median of {args.repeats} interleaved runs (one PPO update a call: rollout + GAE + epochs).", "",
@@ -77,7 +74,7 @@ def main(argv=None) -> dict:
     payload = {"machine": machine(), "command": cmd, "envs": args.envs, "num_steps": args.num_steps,
                "models": {label: dict(info[label], steps_per_s=res[label]["rate"], runs=res[label]["runs"],
                                       compile_s=res[label]["compile_s"]) for label in models}}
-    write_results(args.out, payload, md)
+    write_results(args.out, payload, md, PROBE_RESULTS)
     return payload
 
 
