@@ -36,6 +36,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent  # the children run as ``python -m benchmarks.NAME`` from here
 DEFAULT_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "copl_jax" / "bench_xla"
@@ -143,6 +145,31 @@ def headline(results: Path) -> list[str]:
     return lines
 
 
+def last_line(path: Path, width: int = 60) -> str:
+    """The log's newest non-empty line (tqdm's carriage returns split), cut to ``width``: the bar's postfix."""
+    try:
+        tail = path.read_bytes()[-2000:].decode(errors="replace")
+    except OSError:
+        return ""
+    lines = [ln.strip() for ln in tail.replace("\r", "\n").splitlines() if ln.strip()]
+    return lines[-1][:width] if lines else ""
+
+
+def run_child(cmd, log, log_path: Path, env, timeout_s: float, bar) -> int | str:
+    """Run one script with its output in ``log``; while it runs, the bar shows its newest log line."""
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+    t0 = time.perf_counter()
+    while True:
+        try:
+            return proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            if time.perf_counter() - t0 > timeout_s:
+                proc.kill()
+                proc.wait()
+                return "timeout"
+            bar.set_postfix_str(last_line(log_path))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="tiny settings, to check the scripts run")
@@ -155,6 +182,8 @@ def main():
     parser.add_argument("--cold", action="store_true", help="empty the cache first: every program compiles cold")
     parser.add_argument("--no-cache", action="store_true", help="no shared persistent compilation cache")
     parser.add_argument("--timeout-min", type=float, default=30.0, help="per script")
+    parser.add_argument("--no-progress", dest="progress", action="store_false",
+                        help="no progress bar (scripts done, the running one's newest log line)")
     args = parser.parse_args()
 
     results = Path(args.results or ("/tmp/copl_bench_quick" if args.quick else HERE / "results")).resolve()
@@ -184,22 +213,22 @@ def main():
     print(f"Machine: {machine}", flush=True)
     status = {}
     print(cache_state, flush=True)
+    bar = tqdm(total=len(names), unit="script", disable=not args.progress, dynamic_ncols=True)
     try:
         for name in names:
             module, full, quick, _ = SUITE[name]
             cmd = [sys.executable, "-m", f"benchmarks.{module}", *(quick if args.quick else full)]
-            print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
+            bar.write(f"== {name}: {' '.join(cmd[1:])}")
+            bar.set_description(name)
             t0 = time.perf_counter()
-            with open(results / "logs" / f"{name}.log", "w") as log:
-                try:
-                    rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT,
-                                        timeout=args.timeout_min * 60).returncode
-                except subprocess.TimeoutExpired:
-                    rc = "timeout"
+            log_path = results / "logs" / f"{name}.log"
+            with open(log_path, "w") as log:
+                rc = run_child(cmd, log, log_path, env, args.timeout_min * 60, bar)
             status[name] = (rc, time.perf_counter() - t0, " ".join(["python", *cmd[1:]]))
-            print(f"   {'ok' if rc == 0 else f'FAILED ({rc})'} in {status[name][1]:.0f} s "
-                  f"(log: {results / 'logs' / f'{name}.log'})", flush=True)
+            bar.write(f"   {'ok' if rc == 0 else f'FAILED ({rc})'} in {status[name][1]:.0f} s (log: {log_path})")
+            bar.update(1)
     finally:
+        bar.close()
         if args.quick and not args.no_cache:
             shutil.rmtree(cache, ignore_errors=True)
     total = time.perf_counter() - t_all
