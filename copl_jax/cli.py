@@ -44,9 +44,6 @@ first bad one), so a config class refuses bad values from Python as the command 
 types={...})`` builds the keys of a config dataclass (types from its defaults unless given, help from its fields'
 trailing comments); ``Command(prog, purpose, *from_dataclass(Cfg)).parse_into(Cfg, argv)`` gives a ``Cfg``.
 
-A script that still reads plain text values can use ``copl_jax.world.cli.parse_key_values(argv, defaults)``
-(every key a ``Str``); moving it to typed keys is swapping its ``DEFAULTS`` dict for ``Key``s.
-
 Errors: ``user_errors()`` turns any exception raised inside it into ``error: <message>`` and exit status 1; with
 ``COPL_JAX_DEBUG=1`` (or ``HYDRA_FULL_ERROR=1``) in the environment it re-raises, so the full traceback shows.
 """

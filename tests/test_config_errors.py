@@ -227,15 +227,6 @@ def test_user_errors_turn_an_exception_into_one_line(capsys, monkeypatch):
         {}["missing"]
 
 
-def test_world_cli_parse_key_values_keeps_text_values(capsys):
-    from copl_jax.world.cli import parse_key_values
-
-    assert parse_key_values(["a=1"], {"a": "0", "b": "x"}) == {"a": "1", "b": "x"}
-    with pytest.raises(SystemExit):
-        parse_key_values(["c=1"], {"a": "0", "b": "x"})
-    assert capsys.readouterr().err == "error: unknown key 'c'; accepted keys: a=, b=\n"
-
-
 def test_from_dataclass_takes_types_from_defaults_and_help_from_comments():
     @dataclasses.dataclass(frozen=True)
     class Cfg:
