@@ -11,6 +11,7 @@ import jax
 import numpy as np
 import pytest
 
+from copl_jax import reward_study
 from copl_jax.grounding import clip, data, evaluate, pretrain, pretrained
 from copl_jax.grounding.temporal import TemporalConfig
 from copl_jax.grounding.text import TextConfig
@@ -337,15 +338,15 @@ def test_init_may_only_coarsen_the_patches(tmp_path):
 def test_windows_pad_at_episode_start():
     emb = np.arange(1, 7, dtype=np.float32).reshape(1, 6, 1)
     first = np.array([[True, False, False, True, False, False]])
-    w = evaluate._windows(emb, first, np.array([0.0]), length=3)
+    w = reward_study._windows(emb, first, np.array([0.0]), length=3)
     np.testing.assert_array_equal(w[0, :, :, 0], [[0, 0, 1], [0, 1, 2], [1, 2, 3], [0, 0, 4], [0, 4, 5], [4, 5, 6]])
 
 
 def test_negative_prompts_never_name_the_target():
-    for animal in evaluate.HUNT_ANIMALS:
-        negatives = evaluate.negative_prompts(animal)
+    for animal in reward_study.HUNT_ANIMALS:
+        negatives = reward_study.negative_prompts(animal)
         assert len(negatives) == 31 and len(set(negatives)) == 31
-        assert all(evaluate._leads_to(p) != animal for p in negatives)
+        assert all(reward_study._leads_to(p) != animal for p in negatives)
 
 
 def test_readout_loss_wants_each_present_word_to_win_a_patch():
@@ -421,3 +422,17 @@ def test_a_run_started_from_weights_carries_their_stages(tmp_path):
     pretrained.write_manifest(tmp_path, dict(parent, **lineage))
     again = pretrain._lineage(cfg, "c", 1, timing)
     assert len(again["stages"]) == 3 and again["steps"] == 12
+
+
+def test_reward_study_scores_both_rewards_on_each_hunting_task():
+    """``copl_jax.reward_study`` on tiny random weights, one short expert episode per hunting task: a row per task,
+    each correlation a rank correlation or nan (a reward constant over the in-view steps)."""
+    cfg = dataclasses.replace(TINY, temporal=dataclasses.replace(TINY.temporal, max_frames=16))  # MineCLIP's window
+    rows = reward_study.evaluate_rewards(clip.init_grounding(jax.random.PRNGKey(0), cfg), episodes=1, steps=12)
+    assert sorted(rows) == sorted(reward_study.HUNT_ANIMALS)
+    for row in rows.values():
+        assert 0 <= row["steps_in_view"] <= 12
+        for name in ("focal", "mineclip"):
+            assert np.isnan(row[name]) or -1 <= row[name] <= 1
+            assert np.isnan(row[f"{name}_nonzero"]) or 0 <= row[f"{name}_nonzero"] <= 1
+    assert sum(row["steps_in_view"] for row in rows.values()) > 0  # the expert faces its targets

@@ -19,7 +19,8 @@ Per target word, split into the targets the policy trains on and those it never 
 - zero-shot classification of the eight animals from the image embedding (frames showing exactly one kind).
 - Spearman correlation with the target distance along expert episodes of hunting tasks, over steps with the target
   in view: the focal reward on the denoised map, and MineCLIP's reward on the last 16 frames (paper: focal -0.70
-  to -0.84, MineCLIP -0.37 to -0.59).
+  to -0.84, MineCLIP -0.37 to -0.59). That study drives the world and the rewards, so it is a module outside this
+  package, ``copl_jax.reward_study``; this command runs it.
 Pictures of a frame, its raw map, its denoised map and the ground truth for every word go beside the report.
 """
 
@@ -37,55 +38,21 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.stats import spearmanr
 from tqdm import tqdm
 
 from copl_jax import cli
 from copl_jax.grounding import data
-from copl_jax.grounding.clip import (GroundingParams, clamped_logit_scale, embed_words, encode_frames, encode_video,
+from copl_jax.grounding.clip import (GroundingParams, embed_words, encode_frames, encode_video,
                                      target_embeddings, task_confidence_maps)
-from copl_jax.grounding.clip import encode_text
 from copl_jax.grounding.confidence import denoise, oracle_confidence_map
-from copl_jax.grounding.tokenizer import tokenize
-from copl_jax.grounding.targets import extract_target, target_class_ids
-from copl_jax.rewards import clip_reward, focal_reward, gaussian_kernel
-from copl_jax.world import VoxelWorld
-from copl_jax.world.expert import act as expert_act
+from copl_jax.grounding.targets import target_class_ids
 
 EVAL_SEED = 2024  # terrain and keys; pretraining uses data.PRETRAIN_SEED, RL make()'s default 0
 SEEN_TARGETS = ("cow", "sheep", "pig", "chicken", "flower", "leaves", "tree")
 UNSEEN_TARGETS = ("mushroom cow", "spider", "llama", "horse", "water", "sand", "dirt")
 EVAL_TARGETS = SEEN_TARGETS + UNSEEN_TARGETS
 ANIMALS = ("cow", "sheep", "pig", "chicken", "mushroom cow", "spider", "llama", "horse")
-HUNT_ANIMALS = ("cow", "sheep", "pig", "chicken")  # the paper's correlation study
 GOALS = {"detection": 0.90, "false_positive": 0.05, "iou": 0.5}
-
-MINECLIP_PROMPT = "hunt a {} on plains with a diamond sword"
-# 31 negative prompts for MineCLIP's softmax: the other animals' hunting prompts, the other instructions of the
-# paper and other things a player may do; none of them leads to the prompt's own animal (filtered per task).
-_OTHER_PROMPTS = (
-    "milk a cow", "shear a sheep", "harvest a flower", "harvest leaves", "chop a tree", "harvest water",
-    "shear a mushroom cow", "collect sand", "collect dirt", "look at the sky", "go near the water", "dig sand",
-    "mine stone", "pick a flower", "gather wood", "get wool", "obtain an egg", "break a block", "find a tree",
-    "collect seeds", "go to the river", "look at the ground", "dig dirt", "find a mushroom", "approach a tree",
-    "get some leaves", "collect water with a bucket", "mine cobblestone", "find a horse", "kill a spider",
-    "attack a llama", "harvest a mushroom", "go into the forest",
-)
-
-
-def negative_prompts(animal: str) -> tuple[str, ...]:
-    """31 prompts that compete with ``MINECLIP_PROMPT.format(animal)``."""
-    others = [MINECLIP_PROMPT.format(a) for a in ANIMALS if a != animal]
-    extra = [p for p in _OTHER_PROMPTS if _leads_to(p) != animal]  # "milk a cow" is no negative for the cow
-    return tuple((others + extra)[:31])
-
-
-def _leads_to(prompt: str) -> str:
-    try:
-        return extract_target(prompt)
-    except ValueError:  # names no target ("go into the forest")
-        return ""
-
 
 # ------------------------------------------------------------------------------------------------ metric functions
 def grounding_counts(denoised: chex.Array, fraction: chex.Array) -> dict[str, np.ndarray]:
@@ -202,92 +169,6 @@ def evaluate_frames(params: GroundingParams, frames: int, seed: int = EVAL_SEED,
 
 def _unit_np(x):
     return x / np.linalg.norm(x, axis=-1, keepdims=True)
-
-
-# ------------------------------------------------------------------------------------------------ reward correlation
-def expert_episodes(animal: str, episodes: int, steps: int, seed: int = EVAL_SEED, image_hw=(40, 64)):
-    """The expert hunting ``animal``: rgb uint8[E, T, H, W, 3] (observation after each action), distance and
-    in-view [E, T], and the episode-start flag [E, T] (True where the frame is the first after a reset)."""
-    from copl_jax.world import make
-
-    _, params = make(f"hunt_{animal.replace(' ', '_')}", seed=seed, render=True, pool_size=8,
-                     image_height=image_hw[0], image_width=image_hw[1])
-    return _run_expert(_EVAL_ENV, params, jax.random.split(jax.random.PRNGKey(seed + 1), episodes), steps)
-
-
-_EVAL_ENV = VoxelWorld((), "grounding-eval")
-
-
-@partial(jax.jit, static_argnames=("env", "steps"))
-def _run_expert(env, params, keys, steps):
-    # env is static and hashed by identity, params are traced: one env object (VoxelWorld's methods read only
-    # params) lets every single hunting task share one compile
-    def one(key):
-        _, state = env.reset(jax.random.fold_in(key, 0), params)
-
-        def body(carry, k):
-            state, first = carry
-            k_act, k_env = jax.random.split(k)
-            _, state, _, term, trunc, info = env.step(k_env, state, expert_act(k_act, state, params), params,
-                                                final_rgb=True)
-            done = term | trunc
-            # the frame after the action is info's final_observation; a done step's distance is still the old
-            # episode's, and the next frame starts a new one
-            row = (info["final_observation"].rgb, info["target_distance"], info["target_in_view"], first)
-            return (state, done), row
-
-        _, rows = jax.lax.scan(body, (state, jnp.bool_(True)), jax.random.split(key, steps))
-        return rows
-
-    return jax.vmap(one)(keys)
-
-
-def _windows(image_emb: np.ndarray, first: np.ndarray, blank: np.ndarray, length: int = 16) -> np.ndarray:
-    """image_emb [E, T, D], first bool[E, T] -> [E, T, length, D]: each step's last ``length`` frames of its own
-    episode, padded at the front with the embedding of an all-zero image (MineCLIP's padding)."""
-    e, t, d = image_emb.shape
-    out = np.broadcast_to(blank, (e, t, length, d)).copy()
-    for i in range(e):
-        start = 0
-        for s in range(t):
-            if first[i, s]:
-                start = s
-            lo = max(start, s - length + 1)
-            out[i, s, length - (s - lo + 1):] = image_emb[i, lo:s + 1]
-    return out
-
-
-def evaluate_rewards(params: GroundingParams, episodes: int, steps: int, seed: int = EVAL_SEED,
-                     progress: bool = False) -> dict[str, Any]:
-    """Spearman correlation of the focal and MineCLIP rewards with target distance, steps with the target in view."""
-    cfg = params.image.config
-    kernel = gaussian_kernel(*cfg.grid)
-    blank = np.asarray(jax.jit(encode_frames)(params, jnp.zeros((1, *cfg.image_hw, 3), jnp.uint8))[0])[0]
-    words = target_embeddings(params, HUNT_ANIMALS)
-    enc = jax.jit(encode_frames)
-    video = jax.jit(encode_video)
-    results = {}
-    for a_index, animal in enumerate(tqdm(HUNT_ANIMALS, desc="expert episodes", disable=not progress)):
-        rgb, distance, in_view, first = (np.asarray(x) for x in expert_episodes(animal, episodes, steps, seed,
-                                                                                cfg.image_hw))
-        flat = rgb.reshape(-1, *rgb.shape[2:])
-        image_emb, patch_emb = enc(params, jnp.asarray(flat))
-        maps = task_confidence_maps(patch_emb, words, a_index)
-        focal = np.asarray(focal_reward(denoise(*maps), kernel)).reshape(distance.shape)
-        win = _windows(np.asarray(image_emb).reshape(*distance.shape, -1), first, blank)
-        vid = np.asarray(video(params, jnp.asarray(win.reshape(-1, *win.shape[2:])))).reshape(*distance.shape, -1)
-        prompts = [MINECLIP_PROMPT.format(animal), *negative_prompts(animal)]
-        prompt_emb = np.asarray(jax.jit(encode_text)(params, jnp.asarray(tokenize(prompts))))
-        mineclip = np.asarray(clip_reward(jnp.asarray(vid), jnp.asarray(prompt_emb), clamped_logit_scale(params)))
-        sel = in_view & np.isfinite(distance)
-        row = {"steps_in_view": int(sel.sum())}
-        for name, r in (("focal", focal), ("mineclip", mineclip)):
-            # undefined (nan) when the reward is constant over those steps, e.g. 0 everywhere
-            varies = sel.sum() > 2 and np.ptp(r[sel]) > 0
-            row[name] = float(spearmanr(r[sel], distance[sel]).statistic) if varies else float("nan")
-            row[f"{name}_nonzero"] = float((r[sel] > 0).mean()) if sel.any() else float("nan")
-        results[animal] = row
-    return results
 
 
 # ------------------------------------------------------------------------------------------------ pictures, report
@@ -433,8 +314,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         images = Path(cfg.images) if cfg.images else out / "images"
         t0 = time.time()
         frames = evaluate_frames(params, cfg.frames, cfg.seed, truth_patch=cfg.truth_patch, progress=cfg.progress)
-        rewards = (evaluate_rewards(params, cfg.episodes, cfg.steps, cfg.seed, progress=cfg.progress)
-                   if cfg.rewards else {})
+        rewards = {}
+        if cfg.rewards:  # the reward study drives the world and the rewards, so it lives outside this package
+            from copl_jax.reward_study import evaluate_rewards
+
+            rewards = evaluate_rewards(params, cfg.episodes, cfg.steps, cfg.seed, progress=cfg.progress)
         out.mkdir(parents=True, exist_ok=True)
         if cfg.pictures:
             save_pictures(frames["examples"], images)
