@@ -125,11 +125,14 @@ PAPER_PRECISION_AVERAGE = {("hunting", "unseen"): {"copl": (93.1, 3.4), "lcrl_t"
 class Cell:
     """One training run: a method (with its grounding) and a seed of a domain."""
 
-    def __init__(self, name: str, seed: int, domain: str, runs_dir: Path, total_steps: int | None):
+    def __init__(self, name: str, seed: int, domain: str, runs_dir: Path, total_steps: int | None,
+                 results_dir: Path | None = None):
         self.name, self.seed, self.domain = name, seed, domain
         self.method, self.grounding, self.grounding_path, self.grounding_name = CELLS[name]
         self.dir = runs_dir / f"{self.method}-{self.grounding_name}-s{seed}"
         self.total_steps = total_steps
+        # where a finished, evaluated run's files are kept; it stands for the run when its directory is gone
+        self.archive = None if results_dir is None else results_dir / "runs" / self.key
         self._config = None
 
     @property
@@ -152,13 +155,31 @@ class Cell:
             self._config = run_config(self.overrides())
         return self._config
 
+    def archived(self) -> bool:
+        """True when the results folder holds this cell's finished run (config, metrics, policy, evaluations) and
+        its run directory is gone, as on a fresh machine: the cell is neither retrained nor re-evaluated."""
+        if self.archive is None or self.dir.is_dir():
+            return False
+        names = ["config.json", "metrics.csv", "policy.npz"] + [f"eval_{s}.csv" for s, _ in self.splits()]
+        if not all((self.archive / n).exists() for n in names):
+            return False
+        kept = json.loads((self.archive / "config.json").read_text())
+        return kept["total_steps"] == self.config().total_steps  # another budget is another experiment
+
+    @property
+    def home(self) -> Path:
+        """The directory holding the run's files: its run directory, or its archived copy."""
+        return self.archive if self.archived() else self.dir
+
     def done_updates(self) -> int:
+        if self.archived():
+            return int(_read_csv(self.archive / "metrics.csv")[-1]["update"])
         ckpt = self.dir / "checkpoints"
         steps = [int(p.name) for p in ckpt.iterdir() if p.name.isdigit()] if ckpt.is_dir() else []
         return max(steps, default=0)
 
     def finished(self) -> bool:
-        return self.done_updates() >= self.config().num_updates
+        return self.archived() or self.done_updates() >= self.config().num_updates
 
     def splits(self) -> list[tuple[str, str]]:
         seen, unseen, _ = DOMAINS[self.domain]
@@ -168,7 +189,7 @@ class Cell:
         return all(self.eval_file(split).exists() for split, _ in self.splits())
 
     def eval_file(self, split: str) -> Path:
-        return self.dir / f"eval_{split}.csv"
+        return self.home / f"eval_{split}.csv"
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -185,7 +206,12 @@ def parse_seeds(text: str) -> list[int]:
 def plan(args) -> list[Cell]:
     domain = args.domain
     runs_dir = Path(args.runs_dir or Path.home() / "copl_runs" / f"multitask_{domain}").expanduser()
-    return [Cell(m, s, domain, runs_dir, args.total_steps) for s in parse_seeds(args.seeds) for m in args.methods]
+    return [Cell(m, s, domain, runs_dir, args.total_steps, results_path(args)) for s in parse_seeds(args.seeds)
+            for m in args.methods]
+
+
+def results_path(args) -> Path:
+    return Path(args.results_dir or ROOT / "experiments" / "results" / f"multitask_{args.domain}")
 
 
 # --------------------------------------------------------------------------------------------- train and evaluate
@@ -285,17 +311,18 @@ def collect(cells: list[Cell], results_dir: Path) -> tuple[list[dict], list[Cell
     manifest_path = results_dir / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     for cell in cells:
-        if not (cell.dir.is_dir() and cell.finished() and cell.evaluated()):
+        if not (cell.finished() and cell.evaluated()):
             continue
-        dest = results_dir / "runs" / cell.key
-        dest.mkdir(parents=True, exist_ok=True)
-        names = ["config.json", "metrics.csv", "policy.npz"] + [f"eval_{s}.{e}" for s, _ in cell.splits()
-                                                                for e in ("csv", "md", "json")]
-        for name in names:
-            shutil.copy2(cell.dir / name, dest / name)
-        manifest[cell.key] = json.loads((cell.dir / "policy.json").read_text())
-        cfg = json.loads((cell.dir / "config.json").read_text())
-        hours = training_hours(cell.dir / "metrics.csv")
+        if not cell.archived():
+            dest = results_dir / "runs" / cell.key
+            dest.mkdir(parents=True, exist_ok=True)
+            names = ["config.json", "metrics.csv", "policy.npz", "policy.json"] + [
+                f"eval_{s}.{e}" for s, _ in cell.splits() for e in ("csv", "md", "json")]
+            for name in names:
+                shutil.copy2(cell.dir / name, dest / name)
+        manifest[cell.key] = json.loads((cell.home / "policy.json").read_text())
+        cfg = json.loads((cell.home / "config.json").read_text())
+        hours = training_hours(cell.home / "metrics.csv")
         env_steps = cell.done_updates() * cfg["ppo"]["num_envs"] * cfg["ppo"]["num_steps"]
         for split, env in cell.splits():
             for r in _read_csv(cell.eval_file(split)):
@@ -377,14 +404,15 @@ def markdown_table(rows: list[dict], domain: str, cells_all: list[Cell], command
         lines.append("")
     lines += ["## Runs", "", "| run | env steps | training hours | evaluation hours | status |", "|---|---|---|---|---|"]
     for cell in cells_all:
-        if not cell.dir.is_dir():
+        home = cell.home
+        if not home.is_dir():
             lines.append(f"| {cell.key} | 0 | - | - | not started |")
             continue
         cfg = cell.config()
         steps = cell.done_updates() * cfg.steps_per_update
-        hours = training_hours(cell.dir / "metrics.csv") if (cell.dir / "metrics.csv").exists() else 0.0
-        evals = [json.loads((cell.dir / f"eval_{s}.json").read_text())["wall_s"] for s, _ in cell.splits()
-                 if (cell.dir / f"eval_{s}.json").exists()]
+        hours = training_hours(home / "metrics.csv") if (home / "metrics.csv").exists() else 0.0
+        evals = [json.loads((home / f"eval_{s}.json").read_text())["wall_s"] for s, _ in cell.splits()
+                 if (home / f"eval_{s}.json").exists()]
         status = ("done" if cell.finished() and cell.evaluated() else "trained, evaluation pending"
                   if cell.finished() else f"training ({100 * steps / cfg.total_steps:.0f}%)")
         lines.append(f"| {cell.key} | {steps:,} | {hours:.2f} | {sum(evals) / 3600:.2f} | {status} |")
@@ -394,7 +422,7 @@ def markdown_table(rows: list[dict], domain: str, cells_all: list[Cell], command
 def learning_curves(cells: list[Cell], results_dir: Path, domain: str, window: int = 20) -> Path | None:
     """Training success per instruction against env steps: per seed a trailing mean over ``window`` updates, then
     the mean over seeds (shaded: min to max). Cells still training are drawn dashed, over the steps they have."""
-    cells = [c for c in cells if (c.dir / "metrics.csv").exists()]
+    cells = [c for c in cells if (c.home / "metrics.csv").exists()]
     if not cells:
         return None
     import matplotlib
@@ -414,7 +442,7 @@ def learning_curves(cells: list[Cell], results_dir: Path, domain: str, window: i
         for (name, finished), group in by_name.items():
             curves = []
             for c in group:
-                rows = _read_csv(c.dir / "metrics.csv")
+                rows = _read_csv(c.home / "metrics.csv")
                 x = np.array([int(r["env_steps"]) for r in rows])
                 y = np.array([float(r[f"success[{ins}]"]) for r in rows])
                 smooth = np.array([np.nanmean(y[max(0, i - window + 1):i + 1])
@@ -458,7 +486,7 @@ def main(argv: list[str] | None = None) -> None:
     cells = plan(args)
     domain, stage = args.domain, args.stage
     deadline = time.time() + 60 * args.max_minutes if args.max_minutes else None
-    results_dir = Path(args.results_dir or ROOT / "experiments" / "results" / f"multitask_{domain}")
+    results_dir = results_path(args)
     minutes_left = (lambda: None if deadline is None else (deadline - time.time()) / 60)  # noqa: E731
     out_of_time = False
     if stage in ("all", "train", "eval"):
@@ -467,6 +495,9 @@ def main(argv: list[str] | None = None) -> None:
             if left is not None and left <= 1:
                 out_of_time = True
                 break
+            if cell.archived():
+                print(f"[done] {cell.key}: trained and evaluated, kept in {cell.archive}", flush=True)
+                continue
             if stage in ("all", "train") and not cell.finished():
                 if not train_cell(cell, left, args.dry_run, args.progress):
                     out_of_time = not args.dry_run

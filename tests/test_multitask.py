@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -109,7 +110,7 @@ def test_table_from_finished_runs(cells, tmp_path, capsys):
     assert manifest == {c.key: {"sha256": f"sha-{c.key}"} for c in cells.values()}
     copied = sorted(p.name for p in (results / "runs" / "lcrl_t-pretrained-s0").iterdir())
     assert copied == ["config.json", "eval_seen.csv", "eval_seen.json", "eval_seen.md", "eval_unseen.csv",
-                      "eval_unseen.json", "eval_unseen.md", "metrics.csv", "policy.npz"]
+                      "eval_unseen.json", "eval_unseen.md", "metrics.csv", "policy.json", "policy.npz"]
     assert (results / "curves.png").read_bytes().startswith(b"\x89PNG")
 
 
@@ -142,3 +143,32 @@ def test_dry_run_prints_the_command_and_starts_nothing(tmp_path, capsys):
                                 f"reward=focal grounding=pretrained seed=0 out_dir={runs / 'copl-pretrained-s0'} "
                                 f"total_steps={STEPS} progress=false"]
     assert not runs.exists() and not results.exists()
+
+
+def test_a_kept_run_stands_for_its_cell_on_a_fresh_machine(tmp_path, capsys):
+    """The results folder's copy of a finished run is neither retrained nor re-evaluated when its run directory is
+    gone, and its rows stay in the rebuilt table; a kept run of another budget does not count."""
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    first = {m: mt.Cell(m, 0, "hunting", runs, STEPS, results) for m in ("copl", "lcrl_t")}
+    fake_run(first["copl"], 2, rates(0.5, 0.1))
+    mt.write_results(list(first.values()), results, "hunting", "cmd")
+    table = (results / "table.md").read_text()
+    capsys.readouterr()
+    shutil.rmtree(runs)  # a fresh machine: the results folder came with the checkout, the runs did not
+
+    args = ["domain=hunting", f"runs_dir={runs}", f"results_dir={results}", "methods=copl,lcrl_t", "seeds=1",
+            f"total_steps={STEPS}"]
+    mt.main(args + ["dry_run=true"])
+    assert capsys.readouterr().out.splitlines() == [
+        f"[done] copl-pretrained-s0: trained and evaluated, kept in {results / 'runs' / 'copl-pretrained-s0'}",
+        f"[train] lcrl_t-pretrained-s0: -m copl_jax.train env=hunting method=lcrl_t reward=focal "
+        f"grounding=pretrained seed=0 out_dir={runs / 'lcrl_t-pretrained-s0'} total_steps={STEPS} progress=false"]
+    mt.main(args + ["stage=table"])
+    rebuilt = (results / "table.md").read_text()
+    assert rebuilt.replace(f"`python experiments/multitask.py {' '.join(args)}`", "`cmd`") == table
+    assert "| copl-pretrained-s0 | 7,680 | 0.75 | 0.05 | done |" in table
+    assert "| hunt a cow | 50.0 ± 0.0 (n=1) | 55.5 ± 13.6 |" in table
+    assert json.loads((results / "manifest.json").read_text()) == {"copl-pretrained-s0": {"sha256":
+                                                                                          "sha-copl-pretrained-s0"}}
+    longer = mt.Cell("copl", 0, "hunting", runs, 2 * STEPS, results)
+    assert not longer.archived() and not longer.finished()
