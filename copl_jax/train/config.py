@@ -21,13 +21,13 @@ from typing import Any
 
 from copl_jax import cli
 from copl_jax.agent.ppo import PPO_KEYS, PpoConfig
-from copl_jax.rewards import FOCAL_VARIANTS
+from copl_jax.rewards import REWARD_NAMES
 from copl_jax.world.tasks import TASKS
 from copl_jax.world.terrain import SPAWN_MARGIN
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 METHODS = {"copl": "copl", "lcrl_t": "lcrl_t", "lcrl_i": "lcrl_i", "onehot": "onehot", "single": "none"}
-REWARDS = FOCAL_VARIANTS + ("mineclip", "ndclip", "sparse")
+REWARDS = REWARD_NAMES  # the config's reward group, one YAML per reward object
 GROUNDINGS = ("pretrained", "oracle")
 # The paper's budgets: 1M env steps for a single task, 2M for the hunting domain, 1.5M for harvest.
 DOMAIN_BUDGETS = {"hunting": 2_000_000, "hunting_unseen": 2_000_000, "harvest": 1_500_000,
