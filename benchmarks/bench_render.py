@@ -2,9 +2,10 @@
 and 4x the pixels, next to Craftax-Classic-Pixels (random policy, 64 envs) in the same interleaved run; and how many
 pixels tall a chicken is at 7 and 10 blocks at each resolution.
 
-    python -m benchmarks.bench_render [--envs 64] [--frames 8] [--repeats 5] [--task hunting]
+    python -m benchmarks.bench_render [envs=64] [frames=8] [repeats=5] [task=hunting]
+    python -m benchmarks.bench_render --help     # every key
 
-Each timed call renders ``--frames`` batches inside one jitted scan (the view turns between them, outputs are summed
+Each timed call renders ``frames=`` batches inside one jitted scan (the view turns between them, outputs are summed
 so nothing is optimised away). States come from a short random-policy rollout, so views and animals vary.
 Writes benchmarks/results/render.{json,md}. Besides wall-clock frames/s it reports frames per CPU-second times the
 number of cores: on a machine shared with other jobs that is the steadier estimate of the idle-machine rate.
@@ -12,7 +13,6 @@ number of cores: on a machine shared with other jobs that is the steadier estima
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import time
@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import machine, uniform_multidiscrete, write_results
+from copl_jax import cli
 from copl_jax.world import ACTION_DIMS, make
 from copl_jax.world.blocks import BLOCK
 from copl_jax.world.classes import CLASS
@@ -158,15 +159,21 @@ def chicken_heights(state, params, resolutions_: dict, distances=(7.0, 10.0)) ->
     return out
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--envs", type=int, default=64)
-    parser.add_argument("--frames", type=int, default=8, help="batched renders per timed call")
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--task", default="hunting")
-    parser.add_argument("--craftax-steps", type=int, default=50)
-    parser.add_argument("--no-craftax", action="store_true")
-    args = parser.parse_args()
+COMMAND = cli.Command(
+    "python -m benchmarks.bench_render", __doc__.split("\n\n")[0],
+    cli.Key("envs", cli.Int(ge=1), 64, "vmapped environments (and Craftax envs)"),
+    cli.Key("frames", cli.Int(ge=1), 8, "batched renders per timed call"),
+    cli.Key("repeats", cli.Int(ge=1), 5, "interleaved timed runs (the median is reported)"),
+    cli.Key("task", cli.Str(nonempty=True), "hunting", "the task set whose rollout gives the rendered states"),
+    cli.Key("craftax_steps", cli.Int(ge=1), 50, "Craftax-Classic-Pixels env steps per timed call"),
+    cli.Key("craftax", cli.Bool(), True, "false: no Craftax-Classic-Pixels row"),
+    examples=("python -m benchmarks.bench_render envs=64 frames=8 repeats=3",
+              "python -m benchmarks.bench_render envs=4 frames=1 repeats=1 craftax=false"),
+)
+
+
+def main(argv=None):
+    args = COMMAND.parse(argv)
 
     states, params = rollout_states(args.task, args.envs, steps=30)
     fns, frames = {}, {}
@@ -174,7 +181,7 @@ def main():
         name = f"render {h}x{w} ({label} pixels)"
         fns[name] = (render_scan(params.replace(image_height=h, image_width=w), args.frames), lambda: states)
         frames[name] = args.envs * args.frames
-    if not args.no_craftax:
+    if args.craftax:
         keys = iter(jax.random.split(jax.random.PRNGKey(1), 10 * args.repeats + 10))
         fns["Craftax-Classic-Pixels env steps (random policy)"] = (craftax_scan(args.envs, args.craftax_steps),
                                                                     lambda: next(keys))
@@ -185,8 +192,8 @@ def main():
     lines = [
         f"Renderer throughput: {args.envs} envs vmapped, jitted, {args.frames} batched frames per timed call, states "
         f"from a 30-step random rollout of task {args.task}; median of {args.repeats} interleaved runs.", "",
-        f"Machine: {machine()}. Command: `python -m benchmarks.bench_render --envs {args.envs} --frames {args.frames} "
-        f"--repeats {args.repeats}`", "",
+        f"Machine: {machine()}. Command: `python -m benchmarks.bench_render envs={args.envs} frames={args.frames} "
+        f"repeats={args.repeats}`", "",
         "| what | frames/s (wall, median) | frames/s (CPU-time x cores, median) | wall runs | first call s |",
         "|---|---|---|---|---|"]
     for label, r in rows.items():
@@ -199,7 +206,7 @@ def main():
         lines.append(f"| {label} | {r['rows']} | {r['pinhole_estimate']} |")
     md = "\n".join(lines) + "\n"
     print(md)
-    write_results("render", {"machine": machine(), "args": vars(args), "results": rows, "chicken_rows": heights}, md)
+    write_results("render", {"machine": machine(), "args": dict(args), "results": rows, "chicken_rows": heights}, md)
 
 
 if __name__ == "__main__":

@@ -3,15 +3,16 @@ measured frames/s at 64 frames a batch, and the fraction of peak it reaches; plu
 (``jax.nn.dot_product_attention`` instead of the shipped head-major ``layers.attention``, bf16 params and activations,
 the batch as ``lax.map`` over small chunks, a bigger batch), each checked against the shipped fp32 output.
 
-    python -m benchmarks.bench_roofline [--batch 64] [--repeats 5] [--calls 8] [--matmul 2048]
+    python -m benchmarks.bench_roofline [batch=64] [repeats=5] [calls=8] [matmul=2048]
+    python -m benchmarks.bench_roofline --help     # every key
 
 The grounding forward is what stage (c) of bench_stages.py runs on every frame: ``clip.encode_frames`` (ViT with
 the MaskCLIP readout, then the temporal model on every patch), ``task_confidence_maps`` for each frame's task
 target and ``confidence.denoise``, shipped weights, target embeddings computed once outside. Frames are random
 uint8 (the cost does not depend on content). Variants are made here, without touching the model files: the
 attention swap patches ``copl_jax.grounding.layers.attention`` while tracing, bf16 casts the params and, through
-``flax.linen.intercept_methods``, every module's floating inputs. Each timed run is ``--calls`` calls; the median of
-``--repeats`` interleaved runs is reported, as wall-clock rate and as CPU-time x cores rate (the steadier figure
+``flax.linen.intercept_methods``, every module's floating inputs. Each timed run is ``calls=`` calls; the median of
+``repeats=`` interleaved runs is reported, as wall-clock rate and as CPU-time x cores rate (the steadier figure
 on a machine shared with other jobs; on an accelerator it is meaningless and the wall rate is the one to read).
 The training program's FLOPs per env step are added (``train_flops`` below, from the loop-free programs of
 ``benchmarks.train_programs.flops_programs``). Writes benchmarks/results/roofline.{json,md}.
@@ -19,7 +20,6 @@ The training program's FLOPs per env step are added (``train_flops`` below, from
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import statistics
@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import compile_timed, fmt_bytes, machine, write_results, xla_flops, xla_memory
+from copl_jax import cli
 
 
 # ------------------------------------------------------------------------------------------------- timing
@@ -170,17 +171,24 @@ def train_flops():
     return out
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batch", type=int, default=64, help="frames per batch of the grounding forward")
-    parser.add_argument("--big-batch", type=int, default=256, help="also time this batch size (0: skip)")
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--calls", type=int, default=8, help="calls per timed run")
-    parser.add_argument("--matmul", type=int, default=2048, help="square matmul size for the peak")
-    parser.add_argument("--matmul-calls", type=int, default=4)
-    parser.add_argument("--chunks", default="8,16", help="also time the batch as lax.map over chunks of these sizes")
-    parser.add_argument("--no-variants", action="store_true")
-    args = parser.parse_args()
+COMMAND = cli.Command(
+    "python -m benchmarks.bench_roofline", __doc__.split("\n\n")[0],
+    cli.Key("batch", cli.Int(ge=1), 64, "frames per batch of the grounding forward"),
+    cli.Key("big_batch", cli.Int(ge=0), 256, "also time this batch size (0: skip)"),
+    cli.Key("repeats", cli.Int(ge=1), 5, "interleaved timed runs (the median is reported)"),
+    cli.Key("calls", cli.Int(ge=1), 8, "calls per timed run"),
+    cli.Key("matmul", cli.Int(ge=1), 2048, "square matmul size for the peak"),
+    cli.Key("matmul_calls", cli.Int(ge=1), 4, "calls per timed run of the matmuls"),
+    cli.Key("chunks", cli.List(cli.Int(ge=1)), (8, 16), "also time the batch as lax.map over chunks of these sizes"),
+    cli.Key("variants", cli.Bool(), True, "false: the shipped forward only (no other attention, bf16, chunks, big "
+            "batch)"),
+    examples=("python -m benchmarks.bench_roofline repeats=5 calls=4",
+              "python -m benchmarks.bench_roofline batch=8 big_batch=0 matmul=512 variants=false"),
+)
+
+
+def main(argv=None):
+    args = COMMAND.parse(argv)
 
     from copl_jax.grounding import clip
     from copl_jax.grounding.pretrained import load_pretrained
@@ -208,11 +216,11 @@ def main():
     none = contextlib.nullcontext
     # label -> (tracing context, params, batch, chunk)
     variants = {f"shipped (fp32, head-major attention), {args.batch} frames": (none, gparams, args.batch, 0)}
-    if not args.no_variants:
+    if args.variants:
         variants[f"jax.nn.dot_product_attention, {args.batch} frames"] = (dpa_attention, gparams, args.batch, 0)
         variants[f"bf16 params + activations, {args.batch} frames"] = (
             bf16_activations, _cast_floats(gparams, jnp.bfloat16), args.batch, 0)
-        for c in (int(c) for c in args.chunks.split(",") if c):
+        for c in args.chunks:
             if args.batch % c == 0 and c < args.batch:
                 variants[f"shipped, {args.batch} frames as lax.map over chunks of {c}"] = (none, gparams, args.batch,
                                                                                            c)
@@ -251,8 +259,8 @@ def main():
 
     lines = [
         "# Roofline of the grounding forward", "",
-        f"Machine: {machine()}. Command: `python -m benchmarks.bench_roofline --batch {args.batch} --big-batch "
-        f"{args.big_batch} --chunks {args.chunks} --repeats {args.repeats} --calls {args.calls} --matmul "
+        f"Machine: {machine()}. Command: `python -m benchmarks.bench_roofline batch={args.batch} big_batch="
+        f"{args.big_batch} chunks={cli.show(args.chunks)} repeats={args.repeats} calls={args.calls} matmul="
         f"{args.matmul}`", "",
         f"Median of {args.repeats} interleaved runs. CPU-time x cores rates are the steadier estimate on a shared CPU.",
         "", "| matmul | GFLOP/s (wall) | GFLOP/s (CPU-time x cores) | XLA FLOPs / 2n^3 |", "|---|---|---|---|"]
@@ -287,7 +295,7 @@ def main():
     lines += ["", "Goal (issue 6): at least 35% of the measured fp32 matmul peak in the grounding forward.", ""]
     md = "\n".join(lines)
     print(md)
-    write_results("roofline", {"machine": machine(), "args": vars(args), "matmul": {
+    write_results("roofline", {"machine": machine(), "args": dict(args), "matmul": {
         k: dict(mm_rates[k], flops_per_call=fl, xla_flops=xf) for k, (_, _, fl, xf) in mm.items()},
         "peak_fp32_flops": peak, "peak_fp32_flops_cpu": peak_cpu, "grounding": {
         k: dict(rates[k], **info[k]) for k in rates}, "flops_per_frame_parts": parts,

@@ -1,27 +1,27 @@
 """How cost grows: env steps/s and memory against env count, resolution (1x, 2x, 4x pixels), ViT width/depth and
 world size, one factor at a time from the default (64 envs, 40x64, the shipped ViT, 64 x 64 world).
 
-    python -m benchmarks.bench_scaling [--factors envs,resolution,vit,world] [--stage grounding] [--repeats 3]
+    python -m benchmarks.bench_scaling [factors=envs,resolution,vit,world] [stage=grounding] [repeats=3]
+    python -m benchmarks.bench_scaling --help     # every key
 
-Env count, resolution and world size time a whole stage of bench_stages.py (``--stage``: world, render or
+Env count, resolution and world size time a whole stage of bench_stages.py (``stage=``: world, render or
 grounding = world + render + grounding forward; random policy, auto-reset, task set hunting). At 2x and 4x pixels
 the grounding stage keeps the shipped ViT's 4-pixel patches (so tokens grow with pixels; a frame whose size is not
 a multiple of 4 is zero-padded at the bottom/right) and fresh weights; the table beside it also times the
 grounding forward alone for the configs of ``VIT_CONFIGS`` and for same-grid alternatives. ViT width/depth time
-the grounding forward alone (fresh weights, random frames, ``--vit-batch`` frames a call): its cost is
+the grounding forward alone (fresh weights, random frames, ``vit_batch=`` frames a call): its cost is
 independent of the world, and that keeps each point's compile to seconds. Every group is timed interleaved with
 its own default point, so each row's ratio to the default holds on a noisy machine. Memory as in bench_stages.py
-(``--memory xla`` | ``rss``). Writes benchmarks/results/scaling.{json,md}.
+(``memory=xla`` | ``memory=rss``). Writes benchmarks/results/scaling.{json,md}.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
 
-if "rss" in sys.argv or "--measure-one" in sys.argv:
+if "memory=rss" in sys.argv or any(a.startswith("measure_one=") for a in sys.argv):
     # peak-memory children beside a parent: on a GPU neither may grab 75% of the device up front
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
@@ -32,10 +32,12 @@ import numpy as np  # noqa: E402
 from benchmarks.bench_stages import BUILDERS, grounding_rollout, load_grounding, scan_steps  # noqa: E402
 from benchmarks.common import (child_measure, compile_note, interleaved_compiled, key_args, machine,  # noqa: E402
                                max_rss_bytes, memory_cell, memory_in_subprocess, print_child_result, write_results)
+from copl_jax import cli  # noqa: E402
 from copl_jax.grounding.vit import DEFAULT_VIT, VIT_CONFIGS, ViTConfig  # noqa: E402
+from copl_jax.world.env import CONFIG_KEYS  # noqa: E402
 
 BASE = {"envs": 64, "resolution": "1x", "world": 64}
-MODULE = "benchmarks.bench_scaling"  # what --memory rss runs again, once per configuration
+MODULE = "benchmarks.bench_scaling"  # what memory=rss runs again, once per configuration
 RESOLUTIONS = {"1x": (40, 64), "2x": (56, 90), "4x": (80, 128)}  # as bench_render.py
 
 
@@ -108,16 +110,16 @@ def groups(args) -> dict:
     base = ("stage", BASE["envs"], BASE["resolution"], BASE["world"])
     base_label = f"{args.stage} @ {BASE['envs']} envs, 1x 40x64, world 64 (default)"
     out = {}
-    factors = args.factors.split(",")
+    factors = args.factors
     if "envs" in factors:
         g = {base_label: base}
-        for n in map(int, args.envs.split(",")):
+        for n in args.envs:
             if n != BASE["envs"]:
                 g[f"{args.stage} @ {n} envs"] = ("stage", n, "1x", BASE["world"])
         out["envs"] = g
     if "resolution" in factors:
         g = {base_label: base}
-        for r in args.resolutions.split(","):
+        for r in args.resolutions:
             if r != "1x":
                 h, w = RESOLUTIONS[r]
                 note = ""
@@ -128,12 +130,12 @@ def groups(args) -> dict:
         out["resolution"] = g
     if "world" in factors:
         g = {base_label: base}
-        for s in map(int, args.world_sizes.split(",")):
+        for s in args.world_sizes:
             if s != BASE["world"]:
                 g[f"{args.stage} @ world {s}x{s}"] = ("stage", BASE["envs"], "1x", s)
         out["world"] = g
     if "vit" in factors:
-        vits = [DEFAULT_VIT] + [parse_vit(s) for s in args.vits.split(",") if s]
+        vits = [DEFAULT_VIT] + [parse_vit(s) for s in args.vits if s]
         g = {}
         for v in vits:
             g[vit_label(v) + (" (default)" if v == DEFAULT_VIT else "")] = ("vit", v)
@@ -155,32 +157,45 @@ def find_spec(label: str, args):
 
 
 def child_args(args) -> list[str]:
-    return ["--stage", args.stage, "--factors", args.factors, "--envs", args.envs, "--resolutions", args.resolutions,
-            "--world-sizes", args.world_sizes, "--vits", args.vits, "--vit-batch", str(args.vit_batch), "--env-steps",
-            str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps", str(args.max_steps)]
+    """The keys a memory=rss child needs beside its ``measure_one=LABEL`` (what ``groups`` builds its labels from)."""
+    return [f"{k}={cli.show(args[k])}" for k in ("stage", "factors", "envs", "resolutions", "world_sizes", "vits",
+                                                  "vit_batch", "env_steps", "min_steps", "max_steps")]
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--factors", default="envs,resolution,vit,world")
-    parser.add_argument("--stage", default="grounding", choices=("world", "render", "grounding"))
-    parser.add_argument("--envs", default="16,64,256,1024")
-    parser.add_argument("--resolutions", default="1x,2x,4x")
-    parser.add_argument("--world-sizes", default="48,64,128", help="columns along x and z (>= 36)")
-    parser.add_argument("--vits", default="64x2,128x3,96x6,192x3,96x3/p8,96x3@56x92,96x3@80x128,80x128/p8",
-                        help="extra ViTs: 'WIDTHxDEPTH[/pPATCH][@HxW]' (default 40x64/p4), or VIT_CONFIGS names")
-    parser.add_argument("--vit-batch", type=int, default=64)
-    parser.add_argument("--env-steps", type=int, default=2048)
-    parser.add_argument("--min-steps", type=int, default=4)
-    parser.add_argument("--max-steps", type=int, default=256)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--compile-workers", type=int, default=1,
-                        help="XLA-compile this many programs at a time (threads): a faster suite, but each compile "
-                             "time is then measured beside the others'")
-    parser.add_argument("--min-call-s", type=float, default=0.0)
-    parser.add_argument("--memory", choices=("xla", "rss"), default="xla")
-    parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
-    args = parser.parse_args()
+WORLD_SIZE = next(k.type for k in CONFIG_KEYS if k.name == "world_size")  # what make(world_size=) accepts
+FACTORS = ("envs", "resolution", "vit", "world")
+COMMAND = cli.Command(
+    "python -m benchmarks.bench_scaling", __doc__.split("\n\n")[0],
+    cli.Key("factors", cli.List(cli.Choice(*FACTORS), nonempty=True), FACTORS, "the tables, one factor each"),
+    cli.Key("stage", cli.Choice("world", "render", "grounding"), "grounding",
+            "the stage of bench_stages.py the envs, resolution and world tables time"),
+    cli.Key("envs", cli.List(cli.Int(ge=1)), (16, 64, 256, 1024), "env counts (factor envs)"),
+    cli.Key("resolutions", cli.List(cli.Choice(*RESOLUTIONS)), ("1x", "2x", "4x"),
+            "pixels against the default 40x64 (factor resolution): 1x 40x64, 2x 56x90, 4x 80x128"),
+    cli.Key("world_sizes", cli.List(WORLD_SIZE), (48, 64, 128), "columns along x and z (factor world)"),
+    cli.Key("vits", cli.List(cli.Str()), ("64x2", "128x3", "96x6", "192x3", "96x3/p8", "96x3@56x92", "96x3@80x128",
+                                          "80x128/p8"),
+            "extra ViTs (factor vit): 'WIDTHxDEPTH[/pPATCH][@HxW]' (default 40x64/p4), or VIT_CONFIGS names"),
+    cli.Key("vit_batch", cli.Int(ge=1), 64, "frames per call of the grounding forward (factor vit)"),
+    cli.Key("env_steps", cli.Int(ge=1), 2048, "env steps per timed call (about)"),
+    cli.Key("min_steps", cli.Int(ge=1), 4, "shortest scan per call"),
+    cli.Key("max_steps", cli.Int(ge=1), 256, "longest scan per call"),
+    cli.Key("repeats", cli.Int(ge=1), 3, "interleaved timed runs per group (the median is reported)"),
+    cli.Key("compile_workers", cli.Int(ge=1), 1,
+            "XLA-compile this many programs at a time (threads): a faster suite, but each compile time is then "
+            "measured beside the others'"),
+    cli.Key("min_call_s", cli.Float(ge=0), 0.0, "repeat a call within one timed run until it lasts this long"),
+    cli.Key("memory", cli.Choice("xla", "rss"), "xla",
+            "xla: compiled memory analysis; rss: also a fresh subprocess per configuration"),
+    cli.Key("measure_one", cli.Optional(cli.Str()), None,
+            "internal: the child process of memory=rss measures this one configuration (a row label)"),
+    examples=("python -m benchmarks.bench_scaling factors=envs,vit stage=render envs=64,256",
+              "python -m benchmarks.bench_scaling factors=vit vits=64x2,96x3/p8 vit_batch=32"),
+)
+
+
+def main(argv=None):
+    args = COMMAND.parse(argv)
 
     if args.measure_one:
         rss0 = max_rss_bytes()
@@ -210,7 +225,7 @@ def main():
 
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     command = "python -m benchmarks.bench_scaling " + " ".join(
-        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "measure_one")
+        f"{k}={cli.show(v)}" for k, v in args.items() if k != "measure_one")
     lines = ["# How cost grows", "", f"Machine: {machine()}. Command: `{command}`", "",
              f"Median of {args.repeats} interleaved runs per group; each group is timed with its own default point."
              + (f" Programs XLA-compiled {args.compile_workers} at a time (each compile time measured beside the "
@@ -232,7 +247,7 @@ def main():
                          f"{flops} | {mem} |")
     md = "\n".join(lines) + "\n"
     print(md)
-    write_results("scaling", {"machine": machine(), "args": vars(args), "results": results}, md)
+    write_results("scaling", {"machine": machine(), "args": dict(args), "results": results}, md)
 
 
 if __name__ == "__main__":

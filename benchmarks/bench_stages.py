@@ -2,13 +2,14 @@
 next to Craftax-Classic-Symbolic and Craftax-Classic-Pixels (random policy, 64 envs) and a whole pixel PPO trainer
 on Craftax-Classic-Pixels (64 envs) in the same interleaved run.
 
-    python -m benchmarks.bench_stages [--envs 1,8,64,256] [--env-steps 2048] [--repeats 3] [--memory xla]
-        [--craftax-ppo-envs 64] [--craftax-ppo-config epochs=8,...] [--no-craftax] [--no-craftax-ppo]
+    python -m benchmarks.bench_stages [envs=1,8,64,256] [env_steps=2048] [repeats=3] [memory=xla]
+        [craftax_ppo_envs=64] [craftax_ppo_config=epochs=8,...] [craftax=false] [craftax_ppo=false]
+    python -m benchmarks.bench_stages --help     # every key
 
 Stages (task set ``hunting``, random policy, auto-reset, everything in one jitted ``lax.scan`` of vmapped steps):
   world      (a) the world step only (no rendering)
   render     (b) + first-person RGB in every observation (consumed, so it cannot be optimised away); through
-             ``VoxelWorld.step``, which renders once per step (--final-rgb: also the pre-reset frame, twice)
+             ``VoxelWorld.step``, which renders once per step (final_rgb=true: also the pre-reset frame, twice)
   grounding  (c) + the grounding forward on every frame: ``clip.encode_frames`` (ViT + MaskCLIP readout + temporal
              model), ``task_confidence_maps`` for the env's task target, ``confidence.denoise``; shipped weights,
              target embeddings computed once outside the step; in slices of the trainer's ``GROUNDING_CHUNK`` envs
@@ -22,16 +23,16 @@ Stages (task set ``hunting``, random policy, auto-reset, everything in one jitte
   world:K=V+K=V, render:K=V+K=V  experiment: (a) or (b) with another task set (``task=harvest``) or other
              ``make`` settings (``render:image_height=80+image_width=128``: 4x the pixels), timed beside the default
 
-Beside the stages, unless --no-craftax: Craftax-Classic-Symbolic and -Pixels, random policy, 64 envs (the
-environments' speed), and "Craftax-Classic-Pixels PPO" at --craftax-ppo-envs (a whole trainer in PureJaxRL's
+Beside the stages, unless craftax=false: Craftax-Classic-Symbolic and -Pixels, random policy, 64 envs (the
+environments' speed), and "Craftax-Classic-Pixels PPO" at craftax_ppo_envs= (a whole trainer in PureJaxRL's
 shape, benchmarks/craftax_ppo.py: one call = one update, the same env steps per call as stage (e) at that env
-count, so the table compares a trainer with a trainer; --no-craftax-ppo leaves it out).
+count, so the table compares a trainer with a trainer; craftax_ppo=false leaves it out).
 
-Each timed call runs about ``--env-steps`` env steps (scan length ``env_steps // envs``, clamped to
-[--min-steps, --max-steps]). Reported per configuration: median env steps/s over ``--repeats`` interleaved runs,
+Each timed call runs about ``env_steps=`` env steps (scan length ``env_steps // envs``, clamped to
+[min_steps=, max_steps=]). Reported per configuration: median env steps/s over ``repeats=`` interleaved runs,
 the ratio to both Craftax baselines, trace+lower and XLA compile seconds, the first call (compile + first run), and
-peak memory: ``--memory xla`` (default, cheap) is XLA's buffer assignment of the compiled program (arguments +
-outputs + temporaries: the device memory the executable needs, not the process's footprint); ``--memory rss``
+peak memory: ``memory=xla`` (default, cheap) is XLA's buffer assignment of the compiled program (arguments +
+outputs + temporaries: the device memory the executable needs, not the process's footprint); ``memory=rss``
 also runs every configuration once in a fresh subprocess and reports its peak RSS (and the device allocator's
 peak on GPU): the honest "within 8 GB" figure, at the price of compiling everything twice.
 Writes benchmarks/results/stages.{json,md}.
@@ -39,13 +40,12 @@ Writes benchmarks/results/stages.{json,md}.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib
 import os
 import sys
 
-if "rss" in sys.argv or "--measure-one" in sys.argv:
+if "memory=rss" in sys.argv or any(a.startswith("measure_one=") for a in sys.argv):
     # peak-memory children beside a parent: on a GPU neither may grab 75% of the device up front
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
@@ -56,10 +56,11 @@ from benchmarks.common import (child_measure, compile_note, craftax_rollout, int
                                key_args, machine, max_rss_bytes, memory_cell, memory_in_subprocess,
                                print_child_result, random_rollout, round_steps, uniform_multidiscrete,
                                write_results)
+from copl_jax import cli  # noqa: E402
 from copl_jax.grounding.vit import VIT_CONFIGS  # noqa: E402
 from copl_jax.world import ACTION_DIMS, make  # noqa: E402
 
-MODULE = "benchmarks.bench_stages"  # what --memory rss runs again, once per configuration
+MODULE = "benchmarks.bench_stages"  # what memory=rss runs again, once per configuration
 TASK = "hunting"
 CRAFTAX_ENVS = 64
 BASE_STAGES = ("world", "render", "grounding")
@@ -70,7 +71,7 @@ CRAFTAX_PPO = "Craftax-Classic-Pixels PPO"  # rows "Craftax-Classic-Pixels PPO @
 
 
 # ------------------------------------------------------------------------------------------------- stages (a)-(c)
-FINAL_RGB = [False]  # set by --final-rgb: stages (b) and (c) also render each pre-reset frame (two renders a step)
+FINAL_RGB = [False]  # set by final_rgb=true: stages (b) and (c) also render each pre-reset frame (two renders a step)
 
 
 def _make(task, **make_kw):
@@ -221,7 +222,7 @@ def _train_programs():
         return None
 
 
-# --vit NAME: stages (c)-(e) with fresh (untrained) weights of that image tower instead of the shipped ones, for
+# vit=NAME: stages (c)-(e) with fresh (untrained) weights of that image tower instead of the shipped ones, for
 # the speed of a cheaper model before anyone pretrains it; set by main(): [config name, weights directory]
 FRESH_VIT: list = [None, None]
 
@@ -235,7 +236,7 @@ def fresh_weights_dir(name: str) -> str:
 
     directory = tempfile.mkdtemp(prefix="copl_fresh_vit_")
     params = clip.init_grounding(jax.random.PRNGKey(0), clip.GROUNDING_CONFIGS[name])
-    save_pretrained(params, directory, {"command": f"bench_stages --vit {name} (fresh weights, speed only)"})
+    save_pretrained(params, directory, {"command": f"bench_stages vit={name} (fresh weights, speed only)"})
     return directory
 
 
@@ -297,18 +298,19 @@ def build(label: str, args):
 
 
 def labels(args) -> list[str]:
-    out = [f"{stage} @ {n} envs" for stage in args.stages.split(",") for n in map(int, args.envs.split(","))]
-    if not args.no_craftax:
+    out = [f"{stage} @ {n} envs" for stage in args.stages for n in args.envs]
+    if args.craftax:
         out += list(CRAFTAX)
-        if not args.no_craftax_ppo:
-            out += [f"{CRAFTAX_PPO} @ {n} envs" for n in map(int, filter(None, args.craftax_ppo_envs.split(",")))]
+        if args.craftax_ppo:
+            out += [f"{CRAFTAX_PPO} @ {n} envs" for n in args.craftax_ppo_envs]
     return out
 
 
 def child_args(args) -> list[str]:
-    return (["--env-steps", str(args.env_steps), "--min-steps", str(args.min_steps), "--max-steps",
-             str(args.max_steps), "--craftax-ppo-config", args.craftax_ppo_config]
-            + (["--final-rgb"] if args.final_rgb else []) + (["--vit", args.vit] if args.vit else []))
+    """The keys a memory=rss child needs beside its ``measure_one=LABEL`` (the label carries stage and envs)."""
+    return ([f"env_steps={args.env_steps}", f"min_steps={args.min_steps}", f"max_steps={args.max_steps}",
+             f"craftax_ppo_config={args.craftax_ppo_config}"]
+            + (["final_rgb=true"] if args.final_rgb else []) + ([f"vit={args.vit}"] if args.vit else []))
 
 
 def trainer_against_trainer(rows: dict) -> dict:
@@ -324,53 +326,61 @@ def trainer_against_trainer(rows: dict) -> dict:
     return out
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--envs", default="1,8,64,256", help="env counts, comma-separated")
-    parser.add_argument("--stages", default=",".join(BASE_STAGES + TRAINER_STAGES),
-                        help="world,render,grounding,rollout,train (rollout and train are skipped if the trainer "
-                             "does not import); grounding-chunkN: (c) with the forward as lax.map over N-env "
-                             "slices; train:K=V+K=V: (e) with these config overrides; world:K=V+K=V, "
-                             "render:K=V+K=V: (a), (b) with task=TASK_SET or these make() settings (experiments)")
-    parser.add_argument("--env-steps", type=int, default=2048, help="env steps per timed call (about)")
-    parser.add_argument("--min-steps", type=int, default=4, help="shortest scan per call")
-    parser.add_argument("--max-steps", type=int, default=256, help="longest scan per call")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--compile-workers", type=int, default=1,
-                        help="XLA-compile this many programs at a time (threads): a faster suite, but each compile "
-                             "time is then measured beside the others'")
-    parser.add_argument("--min-call-s", type=float, default=0.0,
-                        help="repeat a call within one timed run until it lasts this long (fast accelerators)")
-    parser.add_argument("--memory", choices=("xla", "rss"), default="xla",
-                        help="xla: compiled memory analysis; rss: also a fresh subprocess per configuration")
-    parser.add_argument("--no-craftax", action="store_true", help="no Craftax rows (baselines and PPO trainer)")
-    parser.add_argument("--craftax-ppo-envs", default="64",
-                        help="env counts of the Craftax-Classic-Pixels PPO trainer, comma-separated")
-    parser.add_argument("--craftax-ppo-config", default="",
-                        help="KEY=VALUE,... changes to the Craftax PPO trainer's defaults, Craftax's baselines' (e.g. "
-                             "epochs=8,minibatches=4: the copl_jax trainer's); see benchmarks/craftax_ppo.py")
-    parser.add_argument("--no-craftax-ppo", action="store_true", help="the Craftax baselines without the trainer")
-    parser.add_argument("--final-rgb", action="store_true",
-                        help="stages (b), (c): VoxelWorld.step(final_rgb=True), which also renders each pre-reset "
-                             "frame (two renders a step)")
-    parser.add_argument("--vit", default=None, choices=sorted(VIT_CONFIGS),
-                        help="stages (c)-(e) with FRESH weights of this image tower (speed only, untrained); results "
-                             "go to stages_vit_<name>.{json,md}")
-    parser.add_argument("--out", default=None, help="results file stem under benchmarks/results/ (default: stages)")
-    parser.add_argument("--measure-one", default=None, help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if not args.no_craftax and not args.no_craftax_ppo:
+COMMAND = cli.Command(
+    "python -m benchmarks.bench_stages", __doc__.split("\n\n")[0],
+    cli.Key("envs", cli.List(cli.Int(ge=1), nonempty=True), (1, 8, 64, 256), "env counts"),
+    cli.Key("stages", cli.List(cli.Str(nonempty=True), nonempty=True), BASE_STAGES + TRAINER_STAGES,
+            "world,render,grounding,rollout,train (rollout and train are skipped if the trainer does not import); "
+            "grounding-chunkN: (c) with the forward as lax.map over N-env slices; train:K=V+K=V: (e) with these config "
+            "overrides; world:K=V+K=V, render:K=V+K=V: (a), (b) with task=TASK_SET or these make() settings "
+            "(experiments)"),
+    cli.Key("env_steps", cli.Int(ge=1), 2048, "env steps per timed call (about)"),
+    cli.Key("min_steps", cli.Int(ge=1), 4, "shortest scan per call"),
+    cli.Key("max_steps", cli.Int(ge=1), 256, "longest scan per call"),
+    cli.Key("repeats", cli.Int(ge=1), 3, "interleaved timed runs per configuration (the median is reported)"),
+    cli.Key("compile_workers", cli.Int(ge=1), 1,
+            "XLA-compile this many programs at a time (threads): a faster suite, but each compile time is then "
+            "measured beside the others'"),
+    cli.Key("min_call_s", cli.Float(ge=0), 0.0,
+            "repeat a call within one timed run until it lasts this long (fast accelerators)"),
+    cli.Key("memory", cli.Choice("xla", "rss"), "xla",
+            "xla: compiled memory analysis; rss: also a fresh subprocess per configuration"),
+    cli.Key("craftax", cli.Bool(), True, "false: no Craftax rows (baselines and PPO trainer)"),
+    cli.Key("craftax_ppo_envs", cli.List(cli.Int(ge=1)), (64,), "env counts of the Craftax-Classic-Pixels PPO trainer"),
+    cli.Key("craftax_ppo_config", cli.Str(), "",
+            "KEY=VALUE,... changes to the Craftax PPO trainer's defaults, Craftax's baselines' (e.g. "
+            "epochs=8,minibatches=4: the copl_jax trainer's); see benchmarks/craftax_ppo.py"),
+    cli.Key("craftax_ppo", cli.Bool(), True, "false: the Craftax baselines without the trainer"),
+    cli.Key("final_rgb", cli.Bool(), False,
+            "stages (b), (c): VoxelWorld.step(final_rgb=True), which also renders each pre-reset frame (two renders "
+            "a step)"),
+    cli.Key("vit", cli.Optional(cli.Choice(*sorted(VIT_CONFIGS))), None,
+            "stages (c)-(e) with FRESH weights of this image tower (speed only, untrained); results go to "
+            "stages_vit_<name>.{json,md}"),
+    cli.Key("out", cli.Optional(cli.Str()), None, "results file stem under benchmarks/results/; null: stages"),
+    cli.Key("measure_one", cli.Optional(cli.Str()), None,
+            "internal: the child process of memory=rss measures this one configuration (a row label)"),
+    examples=("python -m benchmarks.bench_stages envs=64 craftax_ppo=false",
+              "python -m benchmarks.bench_stages envs=64 stages=train,train:ppo.epochs=4 out=stages_ppo_epochs",
+              "python -m benchmarks.bench_stages envs=64 stages=world,world:task=harvest,render craftax_ppo=false "
+              "out=stages_world"),
+)
+
+
+def main(argv=None):
+    args = COMMAND.parse(argv)
+    if args.craftax and args.craftax_ppo:
         from benchmarks.craftax_ppo import parse_overrides
 
-        try:  # a bad --craftax-ppo-config fails here, before anything compiles
+        try:  # a bad craftax_ppo_config= fails here, before anything compiles
             parse_overrides(args.craftax_ppo_config)
         except ValueError as e:
-            parser.error(str(e))
+            COMMAND.refuse(str(e))
     FINAL_RGB[0] = args.final_rgb
     if args.vit:
         FRESH_VIT[:] = [args.vit, fresh_weights_dir(args.vit)]
 
-    if args.measure_one:  # child of --memory rss
+    if args.measure_one:  # child of memory=rss
         rss0 = max_rss_bytes()
         built = build(args.measure_one, args)
         if built is None:
@@ -399,14 +409,15 @@ def main():
         r["x_pixels"] = r["rate"] / pix if pix else None
 
     versus = trainer_against_trainer(rows)
-    craftax = (" --no-craftax" if args.no_craftax else " --no-craftax-ppo" if args.no_craftax_ppo else
-               f" --craftax-ppo-envs {args.craftax_ppo_envs}"
-               + (f" --craftax-ppo-config {args.craftax_ppo_config}" if args.craftax_ppo_config else ""))
-    command = (f"python -m benchmarks.bench_stages --envs {args.envs} --stages {args.stages} --env-steps "
-               f"{args.env_steps} --repeats {args.repeats} --memory {args.memory} "
-               f"--compile-workers {args.compile_workers}" + craftax
-               + (" --final-rgb" if args.final_rgb else "") + (f" --vit {args.vit}" if args.vit else "")
-               + (f" --out {args.out}" if args.out else ""))
+    show = cli.show
+    craftax = (" craftax=false" if not args.craftax else " craftax_ppo=false" if not args.craftax_ppo else
+               f" craftax_ppo_envs={show(args.craftax_ppo_envs)}"
+               + (f" craftax_ppo_config={args.craftax_ppo_config}" if args.craftax_ppo_config else ""))
+    command = (f"python -m benchmarks.bench_stages envs={show(args.envs)} stages={show(args.stages)} env_steps="
+               f"{args.env_steps} repeats={args.repeats} memory={args.memory} "
+               f"compile_workers={args.compile_workers}" + craftax
+               + (" final_rgb=true" if args.final_rgb else "") + (f" vit={args.vit}" if args.vit else "")
+               + (f" out={args.out}" if args.out else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"
     lines = [
         f"# Stage throughput (task set {TASK}, random policy, auto-reset, default resolution)", "",
@@ -439,7 +450,7 @@ def main():
     md = "\n".join(lines)
     print(md)
     stem = args.out or "stages" + (f"_vit_{args.vit.replace('/', '_')}" if args.vit else "")
-    write_results(stem, {"machine": machine(), "args": vars(args), "results": rows, "skipped": skipped,
+    write_results(stem, {"machine": machine(), "args": dict(args), "results": rows, "skipped": skipped,
                          "trainer_against_trainer": versus}, md)
 
 

@@ -2,8 +2,9 @@
 (a restart: the persistent cache holds the programs), with the init and chunk programs compiled side by side
 (``Trainer.compile``, the default) or one after the other.
 
-    python -m benchmarks.bench_startup [--env hunting] [--modes cold-parallel,cold-serial,warm] [--repeats 1]
-        [--overrides key=value,...]
+    python -m benchmarks.bench_startup [env=hunting] [modes=cold-parallel,cold-serial,warm] [repeats=1]
+        [overrides=key=value,...]
+    python -m benchmarks.bench_startup --help     # every key
 
 Each measurement is a fresh Python process (imports and all), timed by this script from spawn to the end of the
 first update, with its phases: imports, building the Trainer (terrain pools, grounding weights, text side),
@@ -13,7 +14,6 @@ cold run just filled. Issue 6's goal: at most 60 s from the command to the first
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import subprocess
@@ -22,6 +22,9 @@ import tempfile
 import time
 
 from benchmarks.common import machine, write_results
+from copl_jax import cli
+
+MODES = ("cold-parallel", "cold-serial", "warm")
 
 CHILD = r"""
 import json, os, resource, sys, time
@@ -62,20 +65,29 @@ def measure(env: str, cache: str, parallel: bool, overrides: list[str]) -> dict:
     return json.loads(line[len("RESULT "):])
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="hunting")
-    parser.add_argument("--modes", default="cold-parallel,cold-serial,warm")
-    parser.add_argument("--repeats", type=int, default=1)
-    parser.add_argument("--overrides", default="", help="extra key=value overrides, comma-separated (e.g. a quick "
-                                                        "check: num_envs=4,ppo.num_steps=10,ppo.minibatches=2)")
-    args = parser.parse_args()
+COMMAND = cli.Command(
+    "python -m benchmarks.bench_startup", __doc__.split("\n\n")[0],
+    cli.Key("env", cli.Str(nonempty=True), "hunting", "the training run's env= (task or task set)"),
+    cli.Key("modes", cli.List(cli.Choice(*MODES), nonempty=True), MODES,
+            "measurements in this order; warm reuses the cache of the cold mode before it"),
+    cli.Key("repeats", cli.Int(ge=1), 1, "times through the modes (medians are reported)"),
+    cli.Key("overrides", cli.List(cli.Str()), (),
+            "extra key=value overrides of the training config, comma-separated (e.g. a quick check: "
+            "num_envs=4,ppo.num_steps=10,ppo.minibatches=2)"),
+    examples=("python -m benchmarks.bench_startup modes=cold-parallel,warm repeats=3",
+              "python -m benchmarks.bench_startup modes=cold-parallel overrides=num_envs=4,ppo.num_steps=10,"
+              "ppo.minibatches=2,ppo.epochs=1"),
+)
+
+
+def main(argv=None):
+    args = COMMAND.parse(argv)
+    if args.modes[0] == "warm":  # refused before anything runs (a later warm has a cold mode before it)
+        COMMAND.refuse(f"modes={cli.show(args.modes)}: mode warm needs a cold mode before it (it reuses that cache)")
     rows: dict[str, list[dict]] = {}
     for _ in range(args.repeats):
         warm_cache = None
-        for mode in args.modes.split(","):
-            if mode not in ("cold-parallel", "cold-serial", "warm"):
-                raise SystemExit(f"unknown mode {mode!r}; accepted: cold-parallel, cold-serial, warm")
+        for mode in args.modes:
             if mode == "warm":
                 if warm_cache is None:
                     raise SystemExit("mode warm needs a cold mode before it (it reuses that cache)")
@@ -83,13 +95,14 @@ def main():
             else:
                 cache = tempfile.mkdtemp(prefix="copl_xla_cache_")
                 warm_cache = cache
-            overrides = [o for o in args.overrides.split(",") if o]
+            overrides = [o for o in args.overrides if o]
             rows.setdefault(mode, []).append(measure(args.env, cache, mode != "cold-serial", overrides))
             print(mode, rows[mode][-1], flush=True)
     phases = ("imports", "trainer", "compile", "init", "first_update")
     lines = [f"# Startup: command to first update (env={args.env}, default config)", "",
-             f"Machine: {machine()}. Command: `python -m benchmarks.bench_startup --env {args.env} --modes "
-             f"{args.modes} --repeats {args.repeats}" + (f" --overrides {args.overrides}" if args.overrides else "")
+             f"Machine: {machine()}. Command: `python -m benchmarks.bench_startup env={args.env} modes="
+             f"{cli.show(args.modes)} repeats={args.repeats}"
+             + (f" overrides={cli.show(args.overrides)}" if args.overrides else "")
              + "`", "",
              "Seconds since the process was spawned at the end of each phase (median over repeats), each program's "
              "compile end, and the process's CPU seconds (both cores) building the Trainer and compiling.", "",
@@ -108,7 +121,7 @@ def main():
     lines += ["", "Goal (issue 6): at most 60 s from the command to the first update.", ""]
     md = "\n".join(lines)
     print(md)
-    write_results("startup", {"machine": machine(), "args": vars(args), "rows": rows}, md)
+    write_results("startup", {"machine": machine(), "args": dict(args), "rows": rows}, md)
 
 
 if __name__ == "__main__":

@@ -217,11 +217,11 @@ def device_peak_bytes() -> int | None:
 
 
 def memory_in_subprocess(module: str, label: str, extra_args: list[str], timeout: float = 900.0) -> dict:
-    """Run ``python -m module --measure-one LABEL extra_args`` (from the repository root) in a fresh Python
+    """Run ``python -m module measure_one=LABEL extra_args`` (from the repository root) in a fresh Python
     process; it builds and compiles only that configuration, runs it once, and prints one JSON line
     (``print_child_result``). Returns that dict, or ``{"error": ...}``. A fresh process per configuration gives an
     honest peak RSS (and device peak)."""
-    cmd = [sys.executable, "-m", module, "--measure-one", label, *extra_args]
+    cmd = [sys.executable, "-m", module, f"measure_one={label}", *extra_args]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), cwd=ROOT)
     except subprocess.TimeoutExpired:
@@ -233,7 +233,7 @@ def memory_in_subprocess(module: str, label: str, extra_args: list[str], timeout
 
 
 def child_measure(fn, args_fn, rss_before: int) -> dict:
-    """In a ``--measure-one`` child: compile ``fn`` for ``args_fn(0)``, run it once, report first-call time and
+    """In a ``measure_one=`` child: compile ``fn`` for ``args_fn(0)``, run it once, report first-call time and
     peak memory (process RSS, and the device allocator's peak where there is one)."""
     t0 = time.perf_counter()
     compiled, times = compile_timed(fn, *args_fn(0))

@@ -3,18 +3,20 @@ machine, and collect their Markdown into benchmarks/results/summary.md under the
 repository root:
 
     python -m benchmarks.run_all                  # the suite (SUITE below), results in benchmarks/results/
-    python -m benchmarks.run_all --quick          # smoke test: tiny settings, results in /tmp/copl_bench_quick/
-    python -m benchmarks.run_all --only stages,roofline --results /tmp/r
+    python -m benchmarks.run_all quick=true       # smoke test: tiny settings, results in /tmp/copl_bench_quick/
+    python -m benchmarks.run_all only=stages,roofline results=/tmp/r
+    python -m benchmarks.run_all dry_run=true     # print each script's command line, run nothing
+    python -m benchmarks.run_all --help           # every key
 
 SUITE is the supported set: the scripts it names are kept working and their figures current
 (docs/performance.md); benchmarks/probes/ holds one-off questions outside it.
 
 Each script runs in its own process, one after the other (timings never overlap), with its log in
-``results/logs/``. The scripts share a persistent XLA compilation cache (``--cache-dir``, kept between runs;
-``--cold`` empties it first, ``--no-cache`` turns it off). The suite compiles about 40 programs, and on the 2-core
-machine compiling them cold takes longer than all the timing together (bench_stages alone: 22 programs, ~13 min),
+``results/logs/``. The scripts share a persistent XLA compilation cache (``cache_dir=``, kept between runs;
+``cold=true`` empties it first, ``cache=false`` turns it off). The suite compiles about 40 programs, and on the
+2-core machine compiling them cold takes longer than all the timing together (bench_stages alone: 22 programs, ~13 min),
 so only a run with a warm cache fits the 15-minute goal; the summary says which kind of run it was. Compile times
-marked "(cached)" are cache hits; the honest cold figures come from a ``--cold`` run and from bench_startup
+marked "(cached)" are cache hits; the honest cold figures come from a ``cold=true`` run and from bench_startup
 (which always uses its own caches: command to first update, cold and warm). bench_stages and bench_scaling compile
 ``COMPILE_WORKERS`` programs at a time in threads (XLA compiles without the GIL), which shortens a cold run but
 measures each compile beside another one. Nothing here is CPU-specific: on a GPU the same command runs the same
@@ -24,10 +26,10 @@ measure memory beside its parent).
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import os
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -38,37 +40,65 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from copl_jax import cli
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent  # the children run as ``python -m benchmarks.NAME`` from here
 DEFAULT_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "copl_jax" / "bench_xla"
 COMPILE_WORKERS = str(min(4, os.cpu_count() or 1))
 
-# name -> (module under benchmarks/, arguments for the suite, arguments for --quick, result file stem). The order
-# matters: bench_stages first (cold compiles), and bench_scaling's default points at the same scan length (8 steps
-# at 64 envs) so that it reuses bench_stages' programs. 512 env steps a call (8 steps at 64 envs; at least 4 steps,
-# so 1,024 at 256 envs; the trainer's rollout, and the Craftax PPO trainer's beside it, round up to 10 steps): at
-# 1,024 a warm suite took ~18 min (docs/performance.md).
+# name -> (module under benchmarks/, ``key=value`` items for the suite, items for quick=true, result file stem).
+# The order matters: bench_stages first (cold compiles), and bench_scaling's default points at the same scan length
+# (8 steps at 64 envs) so that it reuses bench_stages' programs. 512 env steps a call (8 steps at 64 envs; at least 4
+# steps, so 1,024 at 256 envs; the trainer's rollout, and the Craftax PPO trainer's beside it, round up to 10 steps):
+# at 1,024 a warm suite took ~18 min (docs/performance.md).
 SUITE = {
-    "stages": ("bench_stages", ["--envs", "1,8,64,256", "--env-steps", "512", "--repeats", "3",
-                                "--compile-workers", COMPILE_WORKERS, "--craftax-ppo-envs", "64"],
-               ["--envs", "2,8", "--env-steps", "16", "--min-steps", "2", "--repeats", "1",
-                "--craftax-ppo-envs", "8"], "stages"),
-    "roofline": ("bench_roofline", ["--repeats", "5", "--calls", "4"],
-                 ["--repeats", "1", "--calls", "1", "--matmul", "512", "--matmul-calls", "1", "--batch", "8",
-                  "--big-batch", "0"], "roofline"),
-    "render": ("bench_render", ["--envs", "64", "--frames", "8", "--repeats", "3", "--no-craftax"],
-               ["--envs", "4", "--frames", "1", "--repeats", "1", "--no-craftax"], "render"),
-    "scaling": ("bench_scaling", ["--factors", "envs,resolution,vit,world", "--stage", "render", "--envs",
-                                     "64,256,1024", "--resolutions", "1x,2x,4x", "--world-sizes", "64,128",
-                                     "--vits", "64x2,128x3,96x6,96x3/p8,80x128/p8", "--env-steps", "512",
-                                     "--repeats", "3", "--compile-workers", COMPILE_WORKERS],
-                ["--factors", "envs,vit", "--stage", "world", "--envs", "8,16", "--vits", "64x2", "--vit-batch", "4",
-                 "--env-steps", "16", "--min-steps", "2", "--repeats", "1"], "scaling"),
+    "stages": ("bench_stages", ["envs=1,8,64,256", "env_steps=512", "repeats=3", f"compile_workers={COMPILE_WORKERS}",
+                                "craftax_ppo_envs=64"],
+               ["envs=2,8", "env_steps=16", "min_steps=2", "repeats=1", "craftax_ppo_envs=8"], "stages"),
+    "roofline": ("bench_roofline", ["repeats=5", "calls=4"],
+                 ["repeats=1", "calls=1", "matmul=512", "matmul_calls=1", "batch=8", "big_batch=0"], "roofline"),
+    "render": ("bench_render", ["envs=64", "frames=8", "repeats=3", "craftax=false"],
+               ["envs=4", "frames=1", "repeats=1", "craftax=false"], "render"),
+    "scaling": ("bench_scaling", ["factors=envs,resolution,vit,world", "stage=render", "envs=64,256,1024",
+                                  "resolutions=1x,2x,4x", "world_sizes=64,128",
+                                  "vits=64x2,128x3,96x6,96x3/p8,80x128/p8", "env_steps=512", "repeats=3",
+                                  f"compile_workers={COMPILE_WORKERS}"],
+                ["factors=envs,vit", "stage=world", "envs=8,16", "vits=64x2", "vit_batch=4", "env_steps=16",
+                 "min_steps=2", "repeats=1"], "scaling"),
     # its own caches (cold = empty), so its place in the order does not matter
-    "startup": ("bench_startup", ["--modes", "cold-parallel,warm"],
-                ["--modes", "cold-parallel", "--overrides", "num_envs=4,ppo.num_steps=10,ppo.minibatches=2,"
-                 "ppo.epochs=1"], "startup"),
+    "startup": ("bench_startup", ["modes=cold-parallel,warm"],
+                ["modes=cold-parallel", "overrides=num_envs=4,ppo.num_steps=10,ppo.minibatches=2,ppo.epochs=1"],
+                "startup"),
 }
+COMMAND = cli.Command(
+    "python -m benchmarks.run_all",
+    "Run every benchmark of the suite with settings sized to finish in under 15 minutes on the project's 2-core "
+    "machine, and collect their Markdown into benchmarks/results/summary.md under the machine line (run it from the "
+    "repository root). Each script runs in its own process, one after the other, with its log in results/logs/.",
+    cli.Key("quick", cli.Bool(), False, "tiny settings, to check the scripts run"),
+    cli.Key("results", cli.Optional(cli.Path()), None,
+            "result folder; null: benchmarks/results, or /tmp/copl_bench_quick with quick=true"),
+    cli.Key("only", cli.Optional(cli.List(cli.Choice(*SUITE))), None,
+            "a subset of the suite, run in this order; null: all of it"),
+    cli.Key("skip", cli.List(cli.Choice(*SUITE)), (), "scripts to leave out"),
+    cli.Key("cache_dir", cli.Path(), str(DEFAULT_CACHE),
+            "persistent XLA compilation cache shared by the scripts and kept between runs"),
+    cli.Key("cold", cli.Bool(), False, "empty the cache first: every program compiles cold"),
+    cli.Key("cache", cli.Bool(), True, "false: no shared persistent compilation cache"),
+    cli.Key("timeout_min", cli.Float(gt=0), 30.0, "minutes per script before it is killed"),
+    cli.Key("progress", cli.Bool(), True, "a progress bar (scripts done, the running one's newest log line)"),
+    cli.Key("dry_run", cli.Bool(), False, "print each script's command line (and the result folder), run nothing"),
+    examples=("python -m benchmarks.run_all", "python -m benchmarks.run_all quick=true",
+              "python -m benchmarks.run_all only=stages,roofline results=/tmp/r cold=true",
+              "python -m benchmarks.run_all quick=true dry_run=true"),
+)
+
+
+def child_command(name: str, quick: bool) -> list[str]:
+    """The command line that runs script ``name`` of SUITE (``sys.executable -m benchmarks.MODULE key=value ...``)."""
+    module, full, small, _ = SUITE[name]
+    return [sys.executable, "-m", f"benchmarks.{module}", *(small if quick else full)]
 
 
 def machine_line(env) -> str:
@@ -83,6 +113,12 @@ def machine_line(env) -> str:
         return f"unknown ({e})"
 
 
+def _items(value) -> list[str]:
+    """A list key of a script's JSON ``args`` as texts: a JSON list (``envs=1,8``), or the comma-separated text that
+    result files written before the ``key=value`` command lines hold."""
+    return value.split(",") if isinstance(value, str) else [str(v) for v in value]
+
+
 def headline(results: Path) -> list[str]:
     """A few figures from the scripts' JSON: the README's summary table."""
     lines = []
@@ -90,8 +126,8 @@ def headline(results: Path) -> list[str]:
     if stages.exists():
         data = json.loads(stages.read_text())
         rows = data["results"]
-        envs = data["args"]["envs"].split(",")
-        names = [s for s in data["args"]["stages"].split(",") if any(k.startswith(s + " @") for k in rows)]
+        envs = _items(data["args"]["envs"])
+        names = [s for s in _items(data["args"]["stages"]) if any(k.startswith(s + " @") for k in rows)]
         lines += ["| stage | " + " | ".join(f"{n} envs" for n in envs)
                   + " | x Craftax-Pixels @ 64 | first call s @ 64 |",
                   "|---|" + "---|" * (len(envs) + 2)]
@@ -170,34 +206,24 @@ def run_child(cmd, log, log_path: Path, env, timeout_s: float, bar) -> int | str
             bar.set_postfix_str(last_line(log_path))
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="tiny settings, to check the scripts run")
-    parser.add_argument("--results", default=None, help="result folder (default benchmarks/results, or "
-                                                        "/tmp/copl_bench_quick with --quick)")
-    parser.add_argument("--only", default=None, help=f"comma-separated subset of {','.join(SUITE)}")
-    parser.add_argument("--skip", default="", help="comma-separated scripts to leave out")
-    parser.add_argument("--cache-dir", default=str(DEFAULT_CACHE),
-                        help="persistent XLA compilation cache shared by the scripts and kept between runs")
-    parser.add_argument("--cold", action="store_true", help="empty the cache first: every program compiles cold")
-    parser.add_argument("--no-cache", action="store_true", help="no shared persistent compilation cache")
-    parser.add_argument("--timeout-min", type=float, default=30.0, help="per script")
-    parser.add_argument("--no-progress", dest="progress", action="store_false",
-                        help="no progress bar (scripts done, the running one's newest log line)")
-    args = parser.parse_args()
-
+def main(argv=None):
+    args = COMMAND.parse(argv)
     results = Path(args.results or ("/tmp/copl_bench_quick" if args.quick else HERE / "results")).resolve()
+    names = list(args.only) if args.only else list(SUITE)
+    names = [n for n in names if n not in args.skip]
+    if args.dry_run:
+        cache_plan = ("no compilation cache" if not args.cache else "a fresh temporary XLA cache" if args.quick else
+                      f"the XLA cache {Path(args.cache_dir)}" + (", emptied first" if args.cold else ""))
+        print(f"results in {results}; {cache_plan}")
+        for name in names:
+            print(f"== {name}: {shlex.join(['python', *child_command(name, args.quick)[1:]])}")
+        return
     (results / "logs").mkdir(parents=True, exist_ok=True)
-    names = args.only.split(",") if args.only else list(SUITE)
-    names = [n for n in names if n not in args.skip.split(",")]
-    unknown = sorted(set(names) - set(SUITE))
-    if unknown:
-        parser.error(f"unknown script(s) {unknown}; accepted: {', '.join(SUITE)}")
 
     env = dict(os.environ, COPL_BENCH_RESULTS=str(results), PYTHONUNBUFFERED="1")
     env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     cache_state = "no compilation cache"
-    if not args.no_cache:
+    if args.cache:
         cache = Path(tempfile.mkdtemp(prefix="copl_bench_xla_quick_") if args.quick else args.cache_dir)
         if args.cold:
             shutil.rmtree(cache, ignore_errors=True)
@@ -216,8 +242,7 @@ def main():
     bar = tqdm(total=len(names), unit="script", disable=not args.progress, dynamic_ncols=True)
     try:
         for name in names:
-            module, full, quick, _ = SUITE[name]
-            cmd = [sys.executable, "-m", f"benchmarks.{module}", *(quick if args.quick else full)]
+            cmd = child_command(name, args.quick)
             bar.write(f"== {name}: {' '.join(cmd[1:])}")
             bar.set_description(name)
             t0 = time.perf_counter()
@@ -229,13 +254,14 @@ def main():
             bar.update(1)
     finally:
         bar.close()
-        if args.quick and not args.no_cache:
+        if args.quick and args.cache:
             shutil.rmtree(cache, ignore_errors=True)
     total = time.perf_counter() - t_all
 
     lines = ["# Benchmark summary", "", f"Machine: {machine}.", "",
-             f"`python -m benchmarks.run_all{' --quick' if args.quick else ''}` started {started:%Y-%m-%d %H:%M} UTC, "
-             f"took {total / 60:.1f} min (goal: under 15 min on the 2-core machine); {cache_state}.", ""]
+             f"`python -m benchmarks.run_all{' quick=true' if args.quick else ''}` started "
+             f"{started:%Y-%m-%d %H:%M} UTC, took {total / 60:.1f} min (goal: under 15 min on the 2-core machine); "
+             f"{cache_state}.", ""]
     lines += headline(results)
     lines += ["", "| script | status | seconds | command |", "|---|---|---|---|"]
     for name, (rc, secs, cmd) in status.items():

@@ -2,49 +2,61 @@
 of a cheaper model to the shipped one holds on a noisy machine. Each model is a weights directory
 (grounding.npz + manifest.json, as ``pretrain.py export=`` writes); the rest of the config is the same.
 
-    python -m benchmarks.probes.bench_grounding_models --weights mlp2=runs/grounding_mlp2/export [--envs 32]
-        [--num-steps 120] [--repeats 3]
+    python -m benchmarks.probes.bench_grounding_models weights=mlp2=runs/grounding_mlp2/export [envs=32]
+        [num_steps=120] [repeats=3]
+    python -m benchmarks.probes.bench_grounding_models --help     # every key
 
 The shipped model (``copl_jax/grounding/assets``) is always the first variant. Writes
-benchmarks/probes/results/grounding_models.{json,md} (``--out`` names the stem).
+benchmarks/probes/results/grounding_models.{json,md} (``out=`` names the stem).
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import jax
 
 from benchmarks.common import PROBE_RESULTS, interleaved_compiled, machine, write_results
+from copl_jax import cli
 
 
 def parse_weights(text: str) -> dict[str, str]:
-    """ "a=dir1,b=dir2" -> {"a": "dir1", "b": "dir2"}."""
+    """ "a=dir1,b=dir2" -> {"a": "dir1", "b": "dir2"}; ``ValueError`` (one line) for a bad item."""
     out = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
         if "=" not in item:
-            raise SystemExit(f"--weights item {item!r}; accepted: LABEL=DIRECTORY, comma-separated")
+            raise ValueError(f"weights= item {item!r}; accepted: LABEL=DIRECTORY, comma-separated")
         label, path = item.split("=", 1)
         if not (Path(path) / "manifest.json").exists():
-            raise SystemExit(f"--weights {label}={path}: no manifest.json there (a pretrain.py export= directory)")
+            raise ValueError(f"weights= item {label}={path}: no manifest.json there (a pretrain.py export= "
+                             "directory)")
         out[label] = path
     return out
 
 
+COMMAND = cli.Command(
+    "python -m benchmarks.probes.bench_grounding_models", __doc__.split("\n\n")[0],
+    cli.Key("weights", cli.Str(nonempty=True),
+            help="LABEL=DIRECTORY[,LABEL=DIRECTORY...]: models to time, each a pretrain.py export= directory"),
+    cli.Key("envs", cli.Int(ge=1), 32, "the training program's num_envs"),
+    cli.Key("num_steps", cli.Int(ge=1), 120, "rollout length per update (the default config)"),
+    cli.Key("repeats", cli.Int(ge=1), 3, "interleaved timed runs (the median is reported)"),
+    cli.Key("out", cli.Str(nonempty=True), "grounding_models", "stem of the results files"),
+    examples=("python -m benchmarks.probes.bench_grounding_models weights=mlp2=runs/grounding_mlp2/export repeats=3",),
+)
+
+
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--weights", required=True, help="LABEL=DIRECTORY[,LABEL=DIRECTORY...]: models to time")
-    ap.add_argument("--envs", type=int, default=32)
-    ap.add_argument("--num-steps", type=int, default=120, help="rollout length per update (the default config)")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", default="grounding_models")
-    args = ap.parse_args(argv)
+    args = COMMAND.parse(argv)
+    try:  # a bad weights= item is refused before anything is built
+        weights = parse_weights(args.weights)
+    except ValueError as e:
+        COMMAND.refuse(str(e))
     from copl_jax.grounding.pretrained import ASSETS, load_pretrained, read_manifest
     from copl_jax.train.config import run_config
     from copl_jax.train.program import Trainer
 
-    models = {"shipped": str(ASSETS), **parse_weights(args.weights)}
+    models = {"shipped": str(ASSETS), **weights}
     cfg = run_config(["env=hunting", f"num_envs={args.envs}", f"ppo.num_steps={args.num_steps}", "progress=false"])
     fns, info = {}, {}
     for label, path in models.items():
@@ -59,8 +71,8 @@ def main(argv=None) -> dict:
                                  f"mlp x{image['mlp_ratio']}, temporal mlp x{temporal['mlp_ratio']}"}
     res = interleaved_compiled(fns, repeats=args.repeats)
     base = res["shipped"]["rate"]
-    cmd = (f"python -m benchmarks.probes.bench_grounding_models --weights {args.weights} --envs {args.envs} "
-           f"--num-steps {args.num_steps} --repeats {args.repeats}")
+    cmd = (f"python -m benchmarks.probes.bench_grounding_models weights={args.weights} envs={args.envs} "
+           f"num_steps={args.num_steps} repeats={args.repeats}")
     lines = [f"# The training program with each grounding model ({args.envs} envs x {args.num_steps} steps per "
              "update, hunting, 8 PPO epochs)", "", f"Machine: {machine()}. Command: `{cmd}`", "",
              f"Median of {args.repeats} interleaved runs (one PPO update a call: rollout + GAE + epochs).", "",

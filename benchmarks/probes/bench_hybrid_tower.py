@@ -14,14 +14,14 @@ model) on 36 frames in chunks of 12, timed in turn; XLA's FLOP count per frame b
 measures what pretraining such a tower could buy in speed, not how well it would ground. A probe, not part of the
 suite (docs/performance.md).
 
-    python -m benchmarks.probes.bench_hybrid_tower [--repeats 21]
+    python -m benchmarks.probes.bench_hybrid_tower [repeats=21]
+    python -m benchmarks.probes.bench_hybrid_tower --help     # every key
 
 Writes benchmarks/probes/results/hybrid_tower.{json,md}.
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import time
@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import PROBE_RESULTS, machine, write_results, xla_flops
+from copl_jax import cli
 from copl_jax.grounding.layers import EMBEDDING_INIT, LAYER_NORM_EPS, EncoderBlock
 from copl_jax.grounding.temporal import TemporalConfig, TemporalTransformer
 from copl_jax.grounding.vit import DEFAULT_VIT, ViT, ViTConfig, _patchify
@@ -88,13 +89,17 @@ def grounding_forward(tower: nn.Module, key: jax.Array, rgb: jax.Array):
     return compiled, args, (flops / CHUNK / 1e6 if flops else float("nan"))
 
 
+COMMAND = cli.Command(
+    "python -m benchmarks.probes.bench_hybrid_tower", __doc__.split("\n\n")[0],
+    cli.Key("repeats", cli.Int(ge=1), 21, "timed calls per tower, interleaved"),
+    cli.Key("out", cli.Str(nonempty=True), "hybrid_tower", "stem of the results files"),
+    notes="The two towers: the module docstring of benchmarks/probes/bench_hybrid_tower.py.",
+    examples=("python -m benchmarks.probes.bench_hybrid_tower repeats=21",),
+)
+
+
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeats", type=int, default=21, help="timed calls per tower, interleaved")
-    ap.add_argument("--out", default="hybrid_tower", help="stem of the results files")
-    args = ap.parse_args(argv)
-    if args.repeats < 1:
-        raise SystemExit(f"--repeats {args.repeats}: accepted: at least 1")
+    args = COMMAND.parse(argv)
     rgb = jnp.asarray(np.random.default_rng(0).integers(0, 256, (FRAMES, *DEFAULT_VIT.image_hw, 3)), jnp.uint8)
     towers = {"shipped layout (3 blocks on 10 x 16)": ViT(DEFAULT_VIT),
               "hybrid (2 mixing blocks on 5 x 8, MaskCLIP block on 10 x 16)": HybridViT(DEFAULT_VIT)}

@@ -12,14 +12,14 @@ its q/k/v/out projections (96 -> 96) and its MLP (96 -> 384 -> 96). Each shape r
 Rates are operations per second (2 x M x K x N per call), median of interleaved runs; the last column is the
 best narrow type against fp32 in the same run. A probe, not part of the suite (docs/performance.md).
 
-    python -m benchmarks.probes.bench_matmul_dtypes [--rows 1932] [--repeats 5] [--min-call-s 0.2]
+    python -m benchmarks.probes.bench_matmul_dtypes [rows=1932] [repeats=5] [min_call_s=0.2]
+    python -m benchmarks.probes.bench_matmul_dtypes --help     # every key
 
 Writes benchmarks/probes/results/matmul_dtypes.{json,md}.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import jax
@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import PROBE_RESULTS, interleaved_compiled, machine, write_results
+from copl_jax import cli
 
 # (K, N) of the ViT's matmuls at width 96, MLP ratio 4; plus a square one for the roofline's kind of peak.
 SHAPES = {"q/k/v/out 96 -> 96": (96, 96), "MLP in 96 -> 384": (96, 384), "MLP out 384 -> 96": (384, 96)}
@@ -85,18 +86,22 @@ def relative_errors(fns: dict, rescale: dict) -> dict:
     return out
 
 
+COMMAND = cli.Command(
+    "python -m benchmarks.probes.bench_matmul_dtypes", __doc__.split("\n\n")[0],
+    cli.Key("rows", cli.Int(ge=1), 1932, "M: frames x tokens per call (default 12 x 161)"),
+    cli.Key("repeats", cli.Int(ge=1), 5, "interleaved timed runs (the median is reported)"),
+    cli.Key("min_call_s", cli.Float(ge=0), 0.2, "repeat a call until a timed run lasts this long"),
+    cli.Key("peak", cli.Bool(), True, "false: skip the 2048 x 2048 x 2048 shape"),
+    cli.Key("out", cli.Str(nonempty=True), "matmul_dtypes", "stem of the results files"),
+    notes="The variants and the table: the module docstring of benchmarks/probes/bench_matmul_dtypes.py.",
+    examples=("python -m benchmarks.probes.bench_matmul_dtypes rows=1932 repeats=5",),
+)
+
+
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rows", type=int, default=1932, help="M: frames x tokens per call (default 12 x 161)")
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--min-call-s", type=float, default=0.2, help="repeat a call until a timed run lasts this long")
-    ap.add_argument("--no-peak", action="store_true", help="skip the 2048 x 2048 x 2048 shape")
-    ap.add_argument("--out", default="matmul_dtypes", help="stem of the results files")
-    args = ap.parse_args(argv)
-    if args.rows < 1:
-        raise SystemExit(f"--rows {args.rows}: accepted: a positive row count")
+    args = COMMAND.parse(argv)
     shapes = [(name, args.rows, k, n) for name, (k, n) in SHAPES.items()]
-    if not args.no_peak:
+    if args.peak:
         shapes.append(PEAK_SHAPE)
     rows = []
     for name, m, k, n in shapes:
