@@ -31,7 +31,8 @@ import numpy as np  # noqa: E402
 
 from benchmarks.bench_stages import BUILDERS, grounding_rollout, load_grounding, scan_steps  # noqa: E402
 from benchmarks.common import (child_measure, compile_note, interleaved_compiled, key_args, machine,  # noqa: E402
-                               max_rss_bytes, memory_cell, memory_in_subprocess, print_child_result, write_results)
+                               max_rss_bytes, memory_cell, memory_in_subprocess, print_child_result, timing_keys,
+                               write_results)
 from copl_jax import cli  # noqa: E402
 from copl_jax.grounding.vit import DEFAULT_VIT, VIT_CONFIGS, ViTConfig  # noqa: E402
 from copl_jax.world.env import CONFIG_KEYS  # noqa: E402
@@ -177,16 +178,7 @@ COMMAND = cli.Command(
                                           "80x128/p8"),
             "extra ViTs (factor vit): 'WIDTHxDEPTH[/pPATCH][@HxW]' (default 40x64/p4), or VIT_CONFIGS names"),
     cli.Key("vit_batch", cli.Int(ge=1), 64, "frames per call of the grounding forward (factor vit)"),
-    cli.Key("env_steps", cli.Int(ge=1), 2048, "env steps per timed call (about)"),
-    cli.Key("min_steps", cli.Int(ge=1), 4, "shortest scan per call"),
-    cli.Key("max_steps", cli.Int(ge=1), 256, "longest scan per call"),
-    cli.Key("repeats", cli.Int(ge=1), 3, "interleaved timed runs per group (the median is reported)"),
-    cli.Key("compile_workers", cli.Int(ge=1), 1,
-            "XLA-compile this many programs at a time (threads): a faster suite, but each compile time is then "
-            "measured beside the others'"),
-    cli.Key("min_call_s", cli.Float(ge=0), 0.0, "repeat a call within one timed run until it lasts this long"),
-    cli.Key("memory", cli.Choice("xla", "rss"), "xla",
-            "xla: compiled memory analysis; rss: also a fresh subprocess per configuration"),
+    *timing_keys("group"),
     cli.Key("measure_one", cli.Optional(cli.Str()), None,
             "internal: the child process of memory=rss measures this one configuration (a row label)"),
     examples=("python -m benchmarks.bench_scaling factors=envs,vit stage=render envs=64,256",

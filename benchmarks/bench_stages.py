@@ -55,7 +55,7 @@ import jax.numpy as jnp  # noqa: E402
 from benchmarks.common import (child_measure, compile_note, craftax_rollout, interleaved_compiled,  # noqa: E402
                                key_args, machine, max_rss_bytes, memory_cell, memory_in_subprocess,
                                print_child_result, random_rollout, round_steps, uniform_multidiscrete,
-                               write_results)
+                               timing_keys, write_results)
 from copl_jax import cli  # noqa: E402
 from copl_jax.grounding.vit import VIT_CONFIGS  # noqa: E402
 from copl_jax.world import ACTION_DIMS, make  # noqa: E402
@@ -334,17 +334,7 @@ COMMAND = cli.Command(
             "grounding-chunkN: (c) with the forward as lax.map over N-env slices; train:K=V+K=V: (e) with these config "
             "overrides; world:K=V+K=V, render:K=V+K=V: (a), (b) with task=TASK_SET or these make() settings "
             "(experiments)"),
-    cli.Key("env_steps", cli.Int(ge=1), 2048, "env steps per timed call (about)"),
-    cli.Key("min_steps", cli.Int(ge=1), 4, "shortest scan per call"),
-    cli.Key("max_steps", cli.Int(ge=1), 256, "longest scan per call"),
-    cli.Key("repeats", cli.Int(ge=1), 3, "interleaved timed runs per configuration (the median is reported)"),
-    cli.Key("compile_workers", cli.Int(ge=1), 1,
-            "XLA-compile this many programs at a time (threads): a faster suite, but each compile time is then "
-            "measured beside the others'"),
-    cli.Key("min_call_s", cli.Float(ge=0), 0.0,
-            "repeat a call within one timed run until it lasts this long (fast accelerators)"),
-    cli.Key("memory", cli.Choice("xla", "rss"), "xla",
-            "xla: compiled memory analysis; rss: also a fresh subprocess per configuration"),
+    *timing_keys("configuration"),
     cli.Key("craftax", cli.Bool(), True, "false: no Craftax rows (baselines and PPO trainer)"),
     cli.Key("craftax_ppo_envs", cli.List(cli.Int(ge=1)), (64,), "env counts of the Craftax-Classic-Pixels PPO trainer"),
     cli.Key("craftax_ppo_config", cli.Str(), "",
@@ -414,8 +404,9 @@ def main(argv=None):
                f" craftax_ppo_envs={show(args.craftax_ppo_envs)}"
                + (f" craftax_ppo_config={args.craftax_ppo_config}" if args.craftax_ppo_config else ""))
     command = (f"python -m benchmarks.bench_stages envs={show(args.envs)} stages={show(args.stages)} env_steps="
-               f"{args.env_steps} repeats={args.repeats} memory={args.memory} "
-               f"compile_workers={args.compile_workers}" + craftax
+               f"{args.env_steps} min_steps={args.min_steps} max_steps={args.max_steps} repeats={args.repeats} "
+               f"min_call_s={cli.show(args.min_call_s)} memory={args.memory} compile_workers={args.compile_workers}"
+               + craftax
                + (" final_rgb=true" if args.final_rgb else "") + (f" vit={args.vit}" if args.vit else "")
                + (f" out={args.out}" if args.out else ""))
     mem_head = "peak RSS, fresh process (device peak)" if args.memory == "rss" else "XLA memory (args+out+temp)"

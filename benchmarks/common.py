@@ -293,6 +293,26 @@ def interleaved_compiled(fns: dict, repeats: int = 3, min_call_s: float = 0.0, c
     return out
 
 
+def timing_keys(unit: str) -> list:
+    """The command-line keys of a timed scan shared by the stage and scaling benchmarks (``unit``: what one median
+    is taken over, for the help text)."""
+    from copl_jax import cli
+
+    return [
+        cli.Key("env_steps", cli.Int(ge=1), 2048, "env steps per timed call (about)"),
+        cli.Key("min_steps", cli.Int(ge=1), 4, "shortest scan per call"),
+        cli.Key("max_steps", cli.Int(ge=1), 256, "longest scan per call"),
+        cli.Key("repeats", cli.Int(ge=1), 3, f"interleaved timed runs per {unit} (the median is reported)"),
+        cli.Key("compile_workers", cli.Int(ge=1), 1,
+                "XLA-compile this many programs at a time (threads): a faster suite, but each compile time is then "
+                "measured beside the others'"),
+        cli.Key("min_call_s", cli.Float(ge=0), 0.0,
+                "repeat a call within one timed run until it lasts this long (fast accelerators)"),
+        cli.Key("memory", cli.Choice("xla", "rss"), "xla",
+                "xla: compiled memory analysis; rss: also a fresh subprocess per configuration"),
+    ]
+
+
 def key_args(i: int):
     """args_fn for rollouts that take one PRNG key."""
     return (jax.random.PRNGKey(i),)
