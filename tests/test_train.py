@@ -35,6 +35,30 @@ def tiny_trainer(tmp_path_factory):
     return trainer
 
 
+@pytest.fixture(scope="module")
+def tiny_run(tiny_trainer, tmp_path_factory):
+    """A finished two-update run of the tiny trainer on saved tiny grounding weights, for the tools' tests."""
+    from copl_jax.grounding.pretrained import save_pretrained
+
+    root = tmp_path_factory.mktemp("tools")
+    save_pretrained(tiny_trainer.grounder.params, root / "grounding", {"note": "tiny random weights for tests"})
+    cfg = dataclasses.replace(tiny_trainer.cfg, out_dir=str(root / "run"), total_steps=80,
+                              grounding_path=str(root / "grounding"))
+    train(cfg, trainer=tiny_trainer)
+    return root / "run"
+
+
+# The evaluation tests' episodes and envs: more episodes than envs, so the episodes queue
+EVAL_EPISODES, EVAL_SLOTS = 5, 3
+
+
+@pytest.fixture(scope="module")
+def tiny_run_evaluated(tiny_run):
+    from copl_jax.evaluate import evaluate
+
+    return evaluate(str(tiny_run), episodes=EVAL_EPISODES, envs=EVAL_SLOTS)
+
+
 def read_metrics(path):
     with open(path / "metrics.csv", newline="") as f:
         return list(csv.DictReader(f))
@@ -175,25 +199,19 @@ def test_a_checkpoint_of_another_state_layout_is_refused_by_name(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------------- tools
-def test_evaluate_plot_and_transfer_checks(tiny_trainer, tmp_path):
-    from copl_jax.evaluate import check_transfer, evaluate, summary_markdown
-    from copl_jax.grounding.pretrained import save_pretrained
+def test_evaluate_plot_and_transfer_checks(tiny_run, tiny_run_evaluated, tmp_path):
+    from copl_jax.evaluate import check_transfer, summary_markdown
     from copl_jax.plot import load_curves, plot
 
-    weights = tmp_path / "grounding"
-    save_pretrained(tiny_trainer.grounder.params, weights, {"note": "tiny random weights for tests"})
-    cfg = dataclasses.replace(tiny_trainer.cfg, out_dir=str(tmp_path / "run"), total_steps=80,
-                              grounding_path=str(weights))
-    train(cfg, trainer=tiny_trainer)
-    steps, mean, se, seeds = load_curves(tmp_path / "run", "success_rate", smooth=1)
+    steps, mean, se, seeds = load_curves(tiny_run, "success_rate", smooth=1)
     assert list(steps) == [40, 80] and seeds == 1 and (se == 0).all()
-    plot([str(tmp_path / "run")], ["success_rate", "return_mean"], str(tmp_path / "c.png"), smooth=2)
+    plot([str(tiny_run)], ["success_rate", "return_mean"], str(tmp_path / "c.png"), smooth=2)
     assert (tmp_path / "c.png").stat().st_size > 0
     with pytest.raises(ValueError, match="unknown metric 'nope'"):
-        load_curves(tmp_path / "run", "nope", 1)
+        load_curves(tiny_run, "nope", 1)
 
-    rows, run_cfg, update = evaluate(str(tmp_path / "run"), episodes=3)
-    assert update == 2 and len(rows) == 1 and rows[0]["episodes"] == 3
+    rows, run_cfg, update = tiny_run_evaluated
+    assert update == 2 and len(rows) == 1 and rows[0]["episodes"] == EVAL_EPISODES
     assert 0.0 <= rows[0]["success"] <= 1.0 and 1 <= rows[0]["mean_length"] <= 200
     assert "hunt a cow" in summary_markdown(rows, run_cfg, "hunt_cow", update, "cmd")
 
@@ -210,7 +228,7 @@ def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_start
     bookkeeping is replayed in NumPy on a plain scan of the same steps."""
     from copl_jax.evaluate import outcome_program
 
-    trainer, slots, episodes, limit = tiny_trainer, 3, 5, 12
+    trainer, slots, episodes, limit = tiny_trainer, EVAL_SLOTS, EVAL_EPISODES, 12
     params = jax.tree.map(lambda x: x[0], trainer.init_seeds().params)
     env_params = trainer.env_params.replace(tasks=trainer.env_params.tasks.replace(
         max_steps=jnp.full_like(trainer.env_params.tasks.max_steps, limit)))
@@ -254,21 +272,16 @@ def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_start
     assert done[:, :].sum() >= episodes  # the queue did start episodes beyond the first three
 
 
-def test_exported_policy_evaluates_as_its_run(tiny_trainer, tmp_path):
+def test_exported_policy_evaluates_as_its_run(tiny_run, tiny_run_evaluated, tmp_path):
     from copl_jax.evaluate import evaluate
-    from copl_jax.grounding.pretrained import save_pretrained
     from copl_jax.policy import export_policy, load_agent, load_policy
     from copl_jax.train.run import load_run
 
-    weights = tmp_path / "grounding"
-    save_pretrained(tiny_trainer.grounder.params, weights, {"note": "tiny random weights for tests"})
-    run = tmp_path / "run"
-    train(dataclasses.replace(tiny_trainer.cfg, out_dir=str(run), total_steps=40, grounding_path=str(weights)),
-          trainer=tiny_trainer)
+    run = tiny_run
     _, params, update = load_run(run)
     full = export_policy(run, tmp_path / "p32.npz", dtype="float32")
     half = export_policy(run, tmp_path / "p16.npz")
-    assert full["update"] == half["update"] == update == 1 and full["env_steps"] == 40
+    assert full["update"] == half["update"] == update == 2 and full["env_steps"] == 80
     assert half["bytes"] < full["bytes"] and half["parameters"] == full["parameters"] > 1000
     cfg32, p32, _ = load_policy(tmp_path / "p32.npz", expected_sha256=full["sha256"])
     _, p16, _ = load_agent(tmp_path / "p16.npz")
@@ -282,10 +295,10 @@ def test_exported_policy_evaluates_as_its_run(tiny_trainer, tmp_path):
     with pytest.raises(ValueError, match="dtype='int8'"):
         export_policy(run, tmp_path / "p8.npz", dtype="int8")
     with pytest.raises(ValueError, match="not a policy file"):
-        load_policy(weights / "grounding.npz")
+        load_policy(run.parent / "grounding" / "grounding.npz")
 
-    from_run, _, _ = evaluate(str(run), episodes=3)
-    from_file, _, _ = evaluate(str(tmp_path / "p32.npz"), episodes=3)
+    from_run, _, _ = tiny_run_evaluated
+    from_file, _, _ = evaluate(str(tmp_path / "p32.npz"), episodes=EVAL_EPISODES, envs=EVAL_SLOTS)
     keep = ("instruction", "episodes", "success", "precision", "mean_length", "env_steps")
     same = lambda rows: [{k: None if r[k] != r[k] else r[k] for k in keep} for r in rows]  # noqa: E731 (nan: None)
     assert same(from_file) == same(from_run)
