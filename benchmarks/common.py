@@ -18,6 +18,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
+from copl_jax import cli
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent  # the repository root: ``python -m benchmarks.NAME`` runs from here
 # Where result files go (the suite's, and the probes' beside the probes); run_all.py (or you) can point
@@ -296,8 +298,6 @@ def interleaved_compiled(fns: dict, repeats: int = 3, min_call_s: float = 0.0, c
 def timing_keys(unit: str) -> list:
     """The command-line keys of a timed scan shared by the stage and scaling benchmarks (``unit``: what one median
     is taken over, for the help text)."""
-    from copl_jax import cli
-
     return [
         cli.Key("env_steps", cli.Int(ge=1), 2048, "env steps per timed call (about)"),
         cli.Key("min_steps", cli.Int(ge=1), 4, "shortest scan per call"),
