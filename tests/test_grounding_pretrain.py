@@ -39,6 +39,25 @@ def tiny_worlds():
     return data.make_scene_worlds(seed=5, pool_size=2, world_size=40, biomes=("plains", "river"), image_hw=(40, 64))
 
 
+@pytest.fixture(scope="module")
+def scenes_of(tiny_worlds):
+    """``scenes_of(key, zoom_fraction=0.0, **chances)``: 64 scenes of the tiny worlds through one compiled program
+    per zoom fraction; the chances (aerial_prob, near_prob, zoom_aim_prob) are traced, so the tests' settings share
+    it (each program holds the renderer, the suite's costliest compile)."""
+    programs = {}
+
+    def sample(key, zoom_fraction=0.0, **chances):
+        if zoom_fraction not in programs:
+            programs[zoom_fraction] = jax.jit(lambda k, aerial, near, aim: data.sample_scenes(
+                k, tiny_worlds, 64, aerial_prob=aerial, zoom_fraction=zoom_fraction, near_prob=near,
+                zoom_aim_prob=aim))
+        probs = [jax.numpy.float32(chances.pop(name, 0.0)) for name in ("aerial_prob", "near_prob", "zoom_aim_prob")]
+        assert not chances, chances
+        return programs[zoom_fraction](jax.random.PRNGKey(key), *probs)
+
+    return sample
+
+
 # ------------------------------------------------------------------------------------------------ captions
 def _caption_words(tokens: np.ndarray) -> set[str]:
     """Vocabulary words named by a caption (longest match first, so "mushroom cow" is not also "cow")."""
@@ -57,8 +76,8 @@ def _caption_words(tokens: np.ndarray) -> set[str]:
 
 
 @pytest.mark.parametrize("views", [{}, {"aerial_prob": 0.5, "zoom_fraction": 0.5}], ids=["eye-height", "mixed"])
-def test_captions_and_labels_agree_with_seg(tiny_worlds, views):
-    scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 32, **views))(jax.random.PRNGKey(3))
+def test_captions_and_labels_agree_with_seg(scenes_of, views):
+    scenes = scenes_of(3, **views)
     seg = np.asarray(scenes.seg)
     counts = np.stack([np.bincount(data.CLASS_TO_WORD[s.ravel()], minlength=data.NUM_WORDS) for s in seg])
     np.testing.assert_array_equal(np.asarray(scenes.labels), counts >= 8)  # half a 4-px patch
@@ -90,9 +109,9 @@ def test_aerial_camera_clears_the_trees_around_it_and_looks_down():
     assert float(eye[1]) <= 11.5
 
 
-def test_aerial_and_zoomed_views_change_what_the_scenes_show(tiny_worlds):
+def test_aerial_and_zoomed_views_change_what_the_scenes_show(tiny_worlds, scenes_of):
     def label_rate(word, **views):
-        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, **views))(jax.random.PRNGKey(7))
+        scenes = scenes_of(7, **views)
         return float(np.asarray(scenes.labels)[:, data.VOCAB_WORDS.index(word)].mean())
 
     # an eye-height camera nearly always shows sky; one looking down from above the trees mostly does not
@@ -100,7 +119,7 @@ def test_aerial_and_zoomed_views_change_what_the_scenes_show(tiny_worlds):
     assert label_rate("sky", aerial_prob=1.0) < 0.5 * label_rate("sky")
     # the zoomed camera sees a smaller piece of the world: fewer kinds of thing per frame
     def kinds(**views):
-        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, **views))(jax.random.PRNGKey(7))
+        scenes = scenes_of(7, **views)
         return float(np.asarray(scenes.labels).sum(-1).mean())
     assert kinds(zoom_fraction=1.0) < kinds()
     with pytest.raises(ValueError, match="zoom_fraction=1.5"):
@@ -162,7 +181,7 @@ def test_largest_crop_keeps_a_small_thing_cut_by_a_crop_border_present():
     assert chicken_labels(True) == ([False] * 4, [False, False, True, True])
 
 
-def test_aim_at_and_aimed_zoomed_views_centre_an_animal(tiny_worlds):
+def test_aim_at_and_aimed_zoomed_views_centre_an_animal(scenes_of):
     eye = jax.numpy.zeros(3)
     for target, want in (((0.0, 0.0, 5.0), (0.0, 0.0)), ((-5.0, 0.0, 0.0), (90.0, 0.0)),
                          ((0.0, -5.0, 5.0), (0.0, 45.0))):  # yaw 90 looks along -x; positive pitch looks down
@@ -170,17 +189,16 @@ def test_aim_at_and_aimed_zoomed_views_centre_an_animal(tiny_worlds):
         assert (float(yaw), float(pitch)) == pytest.approx(want, abs=1e-4)
 
     def centre_shows_animal(aim):
-        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, zoom_fraction=1.0, zoom_aim_prob=aim))(
-            jax.random.PRNGKey(4))
+        scenes = scenes_of(4, zoom_fraction=1.0, zoom_aim_prob=aim)
         centre = data.CLASS_TO_WORD[np.asarray(scenes.seg)[:, 17:23, 29:35]]
         return np.isin(centre, [data.VOCAB_WORDS.index(a) for a in evaluate.ANIMALS]).any((1, 2)).mean()
 
     assert centre_shows_animal(1.0) > 0.5 > centre_shows_animal(0.0) + 0.2
 
 
-def test_near_animals_cover_more_pixels(tiny_worlds):
+def test_near_animals_cover_more_pixels(tiny_worlds, scenes_of):
     def animal_pixels(near_prob):
-        scenes = jax.jit(lambda k: data.sample_scenes(k, tiny_worlds, 64, near_prob=near_prob))(jax.random.PRNGKey(2))
+        scenes = scenes_of(2, near_prob=near_prob)
         is_animal = np.isin(data.CLASS_TO_WORD[np.asarray(scenes.seg)],
                             [data.VOCAB_WORDS.index(a) for a in evaluate.ANIMALS])
         return is_animal.sum((1, 2)).mean()
@@ -189,6 +207,20 @@ def test_near_animals_cover_more_pixels(tiny_worlds):
     assert animal_pixels(1.0) > 2.0 * animal_pixels(0.0)
     with pytest.raises(ValueError, match="near_prob=1.5"):
         data.sample_scenes(jax.random.PRNGKey(0), tiny_worlds, 4, near_prob=1.5)
+
+
+def test_traced_chances_draw_what_python_chances_draw(tiny_worlds):
+    """What lets the tests above share compiled programs: a traced chance, 0 included, gives the same scene."""
+    names, cases = ("aerial_prob", "near_prob", "aim_prob"), ((0, (0.0, 0.0, 0.0)), (1, (0.7, 0.6, 0.8)))
+
+    @jax.jit
+    def pairs(traced):  # float32[cases, 3]: one program for every case, each drawn both ways
+        return [[data.sample_scene_state(jax.random.PRNGKey(key), tiny_worlds, **dict(zip(names, chances)))
+                 for chances in (python, traced[i])] for i, (key, python) in enumerate(cases)]
+
+    for python, traced in pairs(jax.numpy.asarray([chances for _, chances in cases], jax.numpy.float32)):
+        for a, b in zip(jax.tree.leaves(python), jax.tree.leaves(traced)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_caption_lists_words_in_priority_order():

@@ -135,7 +135,7 @@ def _place_on_ground(key, worlds: SceneWorlds, world, agent_pos, yaw, n, distanc
     bearing = jnp.where(in_view, yaw + jax.random.uniform(k_bearing, (n,), minval=-spread, maxval=spread),
                         jax.random.uniform(k_any, (n,), minval=0.0, maxval=360.0))
     dist = jax.random.uniform(k_dist, (n,), minval=distance[0], maxval=distance[1])
-    if near_prob > 0.0:
+    if _may_be_positive(near_prob):
         near = jax.random.uniform(k_near, (n,), minval=NEAR_DISTANCE[0], maxval=NEAR_DISTANCE[1])
         dist = jnp.where(jax.random.uniform(k_use_near, (n,)) < near_prob, near, dist)
     fx, fz = _forward_xz(bearing)
@@ -201,11 +201,11 @@ def sample_scene_state(key: chex.PRNGKey, worlds: SceneWorlds, aerial_prob: floa
     )
     eye = pos + jnp.array([0.0, EYE_HEIGHT, 0.0], jnp.float32)
     blocks = worlds.blocks[world]
-    if aerial_prob > 0.0:
+    if _may_be_positive(aerial_prob):
         up_eye, up_pitch = aerial_eye(k_aerial, blocks, pos)
         aerial = jax.random.uniform(k_use_aerial) < aerial_prob
         eye, pitch = jnp.where(aerial, up_eye, eye), jnp.where(aerial, up_pitch, pitch)
-    if aim_prob > 0.0:  # keys folded in, so the draws above are the same with and without aiming
+    if _may_be_positive(aim_prob):  # keys folded in, so the draws above are the same with and without aiming
         k_pick, k_use_aim = jax.random.fold_in(key, 1), jax.random.fold_in(key, 2)
         slot = jnp.argmax(jnp.where(alive, jax.random.uniform(k_pick, (MOB_SLOTS,)), -1.0))
         middle = mob_pos[slot] + jnp.array([0.0, 0.5, 0.0]) * jnp.asarray(MOB_HEIGHT)[kind[slot]]
@@ -229,10 +229,16 @@ def sample_scene(key: chex.PRNGKey, worlds: SceneWorlds, patch: int, aerial_prob
     return Scenes(frame.rgb, frame.seg, labels, known, caption_tokens(k_caption, labels), worlds.biome[world])
 
 
+def _may_be_positive(prob) -> bool:
+    """Whether the draws for ``prob`` must be built: a Python 0 skips them; a traced value may be anything (and a
+    traced 0 gives exactly what the skipped draws give, as ``uniform < 0`` is never true)."""
+    return isinstance(prob, jax.core.Tracer) or prob > 0.0
+
+
 def check_probabilities(**values: float) -> None:
-    """ValueError naming the first of ``values`` (name=value) outside [0, 1]."""
+    """ValueError naming the first of ``values`` (name=value) outside [0, 1]; traced values are not checked."""
     for name, value in values.items():
-        if not 0.0 <= value <= 1.0:
+        if not isinstance(value, jax.core.Tracer) and not 0.0 <= value <= 1.0:
             raise ValueError(f"{name}={value} is not a probability; accepted: 0 <= {name} <= 1")
 
 
@@ -245,7 +251,9 @@ def sample_scenes(key: chex.PRNGKey, worlds: SceneWorlds, batch: int, patch: int
     aerial with this chance; ``zoom_fraction``: the last ``round(zoom_fraction * batch)`` scenes are rendered with
     the ``ZOOM_FOV`` camera (a second, static field of view, hence a fixed count); ``near_prob``: each animal
     stands within ``NEAR_DISTANCE`` with this chance; ``zoom_aim_prob``: each zoomed scene's camera looks straight at
-    one of its animals with this chance (small animals seen large)."""
+    one of its animals with this chance (small animals seen large). The three chances may be traced (one compiled
+    program for many settings, a traced 0 drawing what a Python 0 draws); ``zoom_fraction`` fixes a count, so it is
+    a Python float."""
     check_probabilities(aerial_prob=aerial_prob, zoom_fraction=zoom_fraction, near_prob=near_prob,
                         zoom_aim_prob=zoom_aim_prob)
     zoomed = int(round(zoom_fraction * batch))
