@@ -30,7 +30,8 @@ def tiny_cfg(out, **kw) -> pretrain.PretrainConfig:
     base = dict(steps=4, batch=4, lr=1e-2, warmup=1, video_every=0, pool_size=1, world_size=32, biomes="plains",
                 out=str(out), ckpt_every=2, log_every=1, templates_per_word=1, explain_weight=1.0,
                 expand_weight=1.0, sparsity_weight=1.0, region_weight=1.0, regions=1,  # a 2 x 3 patch grid
-                area_weight=1.0, area_in_regions=True, largest_crop=True)  # every term in the step
+                area_weight=1.0, area_in_regions=True, largest_crop=True,  # every term in the step
+                zoom_fraction=0.0)  # one camera: a second renderer in the step costs ~20 s of compile (views: above)
     return pretrain.PretrainConfig(**{**base, **kw})
 
 

@@ -382,6 +382,9 @@ def run(cfg: PretrainConfig, model_config=None, progress: bool = True) -> TrainS
         state = restored
     elif log_path.exists():
         log_path.unlink()  # a fresh run starts a fresh log
+    # restored arrays are committed to a device, fresh ones are not: placed alike, a fresh and a resumed run lower the
+    # step to the same program (one compile in a process, a compilation-cache hit across processes)
+    state = jax.device_put(state, jax.devices()[0])
     envs, static = make_step_data(cfg, state.params.image.config.image_hw)
     steps = _jitted_steps(cfg, envs)
 
