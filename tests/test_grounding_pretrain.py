@@ -1,5 +1,5 @@
-"""Pretraining, the shipped weights and the evaluation metrics, on tiny configs (the whole file runs in well under
-a minute on the project's 2-core CPU)."""
+"""Pretraining, the shipped weights and the evaluation metrics, on tiny configs (the whole file takes about four
+minutes of one core, most of it compiling programs that hold the renderer)."""
 
 from __future__ import annotations
 
