@@ -288,16 +288,24 @@ def evaluate_cell(cell: Cell, episodes: int, world_seed: int, dry_run: bool) -> 
 
 
 # ---------------------------------------------------------------------------------------------------- the table
+# a gap between two updates longer than this many median updates is a stopped process (SIGSTOP, a suspended VM)
+PAUSE_FACTOR = 10.0
+
+
 def training_hours(metrics: Path) -> float:
-    """Wall hours of a run from its metrics.csv: ``time_s`` restarts at each resume, so sum each segment's end."""
+    """Wall hours of a run from its metrics.csv: ``time_s`` restarts at each resume, so each segment adds its last
+    value; a pause (a gap over ``PAUSE_FACTOR`` median updates) counts as one median update."""
     with open(metrics, newline="") as f:
         times = [float(r["time_s"]) for r in csv.DictReader(f)]
-    total, prev = 0.0, 0.0
-    for t in times:
-        if t < prev:
-            total += prev
-        prev = t
-    return (total + prev) / 3600
+    segments: list[list[float]] = []
+    for i, t in enumerate(times):
+        if i == 0 or t < times[i - 1]:
+            segments.append([])
+        segments[-1].append(t)
+    gaps = [b - a for seg in segments for a, b in zip(seg, seg[1:])]
+    median = float(np.median(gaps)) if gaps else 0.0
+    total = sum(seg[0] + sum(g if g <= PAUSE_FACTOR * median else median for g in np.diff(seg)) for seg in segments)
+    return float(total) / 3600
 
 
 def _read_csv(path: Path) -> list[dict]:
@@ -365,7 +373,8 @@ def markdown_table(rows: list[dict], domain: str, cells_all: list[Cell], command
              f"Command: `{command}`. Each cell: mean ± std (population, ddof=0) over seeds of the per-seed rate on "
              "100 fresh episodes per instruction (a terrain pool no training run used), n = seeds; beside it the "
              "paper's figure (4 seeds). All methods use the focal reward. Training hours: the wall time of the "
-             "progress each run kept (its metrics.csv), not counting updates lost to a stop between checkpoints.", ""]
+             "progress each run kept (its metrics.csv), not counting updates lost to a stop between checkpoints, "
+             "nor a paused process (a gap over 10 median updates counts as one).", ""]
     for metric, split, title, paper, paper_avg in (
             ("success", "seen", f"Success (%) on the training instructions (`{seen_env}`)", PAPER_SUCCESS,
              PAPER_AVERAGE),

@@ -74,6 +74,10 @@ def test_parse_seeds(capsys):
 def test_training_hours_sums_segments_across_a_resume(tmp_path):
     _write_csv(tmp_path / "metrics.csv", [{"env_steps": i, "time_s": t} for i, t in enumerate([10, 20, 30, 5, 15])])
     assert mt.training_hours(tmp_path / "metrics.csv") == pytest.approx((30 + 15) / 3600)
+    # a process stopped for 500 s between updates 3 and 4 (median update 10 s): counted as one update
+    _write_csv(tmp_path / "metrics.csv", [{"env_steps": i, "time_s": t} for i, t in enumerate([10, 20, 30, 530, 540,
+                                                                                               5, 15])])
+    assert mt.training_hours(tmp_path / "metrics.csv") == pytest.approx((540 - 500 + 10 + 15) / 3600)
 
 
 def test_table_from_finished_runs(cells, tmp_path, capsys):
