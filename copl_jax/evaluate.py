@@ -104,6 +104,25 @@ def outcome_program(trainer, slots: int, episodes: int, steps: int, greedy: bool
     return jax.jit(run)
 
 
+def evaluation_program(cfg, env: str, episodes: int, greedy: bool = False, world_seed: int | None = None,
+                       envs: int | None = None):
+    """(trainer, program) for evaluating a run of config ``cfg`` on ``env``: a one-seed, one-device trainer whose
+    ``num_envs`` are the envs the episodes queue through, and its ``outcome_program``."""
+    from copl_jax.train.program import Trainer
+
+    check_transfer(cfg.method, cfg.env, env)
+    world = cfg.world if world_seed is None else dataclasses.replace(cfg.world, seed=world_seed)
+    if envs is not None and envs < 1:
+        raise ValueError(f"envs={envs}; accepted: >= 1 (or None: min(episodes, {EVAL_ENVS}))")
+    num_envs = min(episodes, envs or EVAL_ENVS)
+    # one device, whatever the run trained on (devices=N would have to divide these envs too)
+    eval_cfg = dataclasses.replace(cfg, env=env, world=world, seeds=1, devices=1, ppo=dataclasses.replace(
+        cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length), final_slots=1)
+    trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
+    return trainer, outcome_program(trainer, num_envs, episodes, max(i.max_steps for i in trainer.env.instructions),
+                                    greedy)
+
+
 def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False, world_seed: int | None = None,
              progress: bool = False, envs: int | None = None):
     """Per instruction: success and precision of every seed. ``run`` is a run directory (its newest checkpoint) or
@@ -114,26 +133,16 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
     from tqdm import tqdm
 
     from copl_jax.policy import load_agent
-    from copl_jax.train.program import Trainer
     from copl_jax.train.rollout import make_grounder
 
     if episodes < 1:
         raise ValueError(f"episodes={episodes}; accepted: >= 1")
     cfg, params, update = load_agent(run)
     env = env or cfg.env
-    check_transfer(cfg.method, cfg.env, env)
-    world = cfg.world if world_seed is None else dataclasses.replace(cfg.world, seed=world_seed)
-    if envs is not None and envs < 1:
-        raise ValueError(f"envs={envs}; accepted: >= 1 (or None: min(episodes, {EVAL_ENVS}))")
-    num_envs = min(episodes, envs or EVAL_ENVS)
-    # one device, whatever the run trained on (devices=N would have to divide these envs too)
-    eval_cfg = dataclasses.replace(cfg, env=env, world=world, seeds=1, devices=1, ppo=dataclasses.replace(
-        cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length), final_slots=1)
-    trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
+    trainer, program = evaluation_program(cfg, env, episodes, greedy, world_seed, envs)
+    num_envs = trainer.cfg.ppo.num_envs
     seeds = jax.tree.leaves(params)[0].shape[0]
     rows = []
-    program = outcome_program(trainer, num_envs, episodes, max(i.max_steps for i in trainer.env.instructions),
-                              greedy)
     bar = tqdm(total=len(trainer.env.instructions) * seeds, unit="instruction", disable=not progress,
                desc=f"evaluate {env}", dynamic_ncols=True)
     for t, ins in enumerate(trainer.env.instructions):
@@ -142,7 +151,9 @@ def evaluate(run: str, env: str = "", episodes: int = 100, greedy: bool = False,
         env_params = single_instruction(trainer.env_params, t)
         for s in range(seeds):
             t0 = time.time()
-            seed_params = jax.tree.map(lambda x: jnp.asarray(x[s]), params)
+            # through the host: restored (device-committed) and file (uncommitted) parameters then lower to one
+            # program, so a compile cache serves both
+            seed_params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x[s])), params)
             success, kills, failure, length, ran = (np.asarray(o) for o in jax.device_get(
                 program(seed_params, jax.random.PRNGKey(1000 * s), env_params, grounder)))
             bar.update(1)

@@ -222,24 +222,33 @@ def test_evaluate_plot_and_transfer_checks(tiny_run, tiny_run_evaluated, tmp_pat
         check_transfer("copl", "hunting", "nowhere")
 
 
-def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_started(tiny_trainer):
+def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_started(tiny_run, tiny_run_evaluated):
     """Five episodes through three envs: each env starts the next episode as its own ends; the recorded ones are the
     first five started (ids in slot order), each once, and the loop stops when the last of them ends. The
-    bookkeeping is replayed in NumPy on a plain scan of the same steps."""
-    from copl_jax.evaluate import outcome_program
+    bookkeeping is replayed in NumPy on a plain scan of the same steps. The program is evaluate()'s own for the
+    tiny run (after ``tiny_run_evaluated``, a compile-cache hit), run with the step limit cut to 12."""
+    from copl_jax.evaluate import evaluation_program
+    from copl_jax.policy import load_agent
+    from copl_jax.train.rollout import make_grounder
+    from copl_jax.world.env import single_instruction
 
-    trainer, slots, episodes, limit = tiny_trainer, EVAL_SLOTS, EVAL_EPISODES, 12
-    params = jax.tree.map(lambda x: x[0], trainer.init_seeds().params)
-    env_params = trainer.env_params.replace(tasks=trainer.env_params.tasks.replace(
-        max_steps=jnp.full_like(trainer.env_params.tasks.max_steps, limit)))
+    cfg, run_params, _ = load_agent(str(tiny_run))
+    trainer, program = evaluation_program(cfg, cfg.env, EVAL_EPISODES, envs=EVAL_SLOTS)
+    slots, episodes, limit = EVAL_SLOTS, EVAL_EPISODES, 12
+    assert trainer.cfg.ppo.num_envs == slots
+    params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x[0])), run_params)  # as evaluate() passes them
+    grounder = make_grounder(trainer.grounder.params, (trainer.env.instructions[0],), trainer.grid, cfg.kernel_sigma,
+                             oracle=False)
+    env_params = single_instruction(trainer.env_params, 0)
+    env_params = env_params.replace(tasks=env_params.tasks.replace(
+        max_steps=jnp.full_like(env_params.tasks.max_steps, limit)))
     key = jax.random.PRNGKey(5)
-    success, kills, failure, length, ran = outcome_program(trainer, slots, episodes, limit, False)(
-        params, key, env_params, trainer.grounder)
-    cap = 3 * limit  # (ceil(5 / 3) + 1) * limit
+    success, kills, failure, length, ran = program(params, key, env_params, grounder)
+    cap = 3 * limit  # every recorded episode has ended by then: two rounds of at most 12 steps
 
     @jax.jit
     def reference(params, key):  # every step up to the cap, as a scan
-        stepper = trainer.make_stepper(env_params, trainer.grounder)
+        stepper = trainer.make_stepper(env_params, grounder)
         k_reset, k_run = jax.random.split(key)
         carry = stepper.reset(k_reset, slots, stagger=False)
 
