@@ -374,7 +374,7 @@ def markdown_table(rows: list[dict], domain: str, cells_all: list[Cell], command
              "100 fresh episodes per instruction (a terrain pool no training run used), n = seeds; beside it the "
              "paper's figure (4 seeds). All methods use the focal reward. Training hours: the wall time of the "
              "progress each run kept (its metrics.csv), not counting updates lost to a stop between checkpoints, "
-             "nor a paused process (a gap over 10 median updates counts as one).", ""]
+             f"nor a paused process (a gap over {PAUSE_FACTOR:g} median updates counts as one).", ""]
     for metric, split, title, paper, paper_avg in (
             ("success", "seen", f"Success (%) on the training instructions (`{seen_env}`)", PAPER_SUCCESS,
              PAPER_AVERAGE),
