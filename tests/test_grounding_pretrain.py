@@ -76,7 +76,9 @@ def _caption_words(tokens: np.ndarray) -> set[str]:
     return found
 
 
-@pytest.mark.parametrize("views", [{}, {"aerial_prob": 0.5, "zoom_fraction": 0.5}], ids=["eye-height", "mixed"])
+# the two zoom fractions other tests compile as well (a batch of both kinds is the concatenation of the two)
+@pytest.mark.parametrize("views", [{}, {"aerial_prob": 0.5}, {"aerial_prob": 0.5, "zoom_fraction": 1.0}],
+                         ids=["eye-height", "aerial", "zoomed"])
 def test_captions_and_labels_agree_with_seg(scenes_of, views):
     scenes = scenes_of(3, **views)
     seg = np.asarray(scenes.seg)

@@ -2,6 +2,7 @@
 both gives the metrics of the one-device run of the same total envs, through sharded checkpoints and resumes."""
 
 import csv
+import dataclasses
 import json
 import os
 import subprocess
@@ -15,10 +16,13 @@ import pytest
 
 from copl_jax import cli
 from copl_jax.distributed import initialize_distributed
-from copl_jax.train import run_config
+from copl_jax.grounding.clip import init_grounding
+from copl_jax.train import Trainer, run_config
 from copl_jax.train.config import RunConfig
-from copl_jax.train.run import RESUMABLE_DIFFERENCES, _check_same_run, checkpoint_manager, load_run, restore_runner
+from copl_jax.train.run import (RESUMABLE_DIFFERENCES, _check_same_run, checkpoint_manager, load_run, restore_runner,
+                                train)
 from copl_jax.train.sharding import ShardingError, device_count, mesh_shape
+from test_train import TINY_GROUNDING, TINY_OVERRIDES
 
 TESTS = Path(__file__).resolve().parent
 
@@ -102,24 +106,22 @@ def test_no_distributed_settings_is_one_process():
 
 # ---------------------------------------------------------------------------------------------------- two devices
 SCRIPT = r"""
-import copy, dataclasses, json, sys
+import dataclasses, json, sys
 from pathlib import Path
 
 sys.path.insert(0, sys.argv[2])
 import jax
 
 from copl_jax.grounding.clip import init_grounding
-from copl_jax.train import Trainer, run_config
+from copl_jax.train import Trainer, RunConfig
 from copl_jax.train.run import checkpoint_manager, restore_runner, train
-from test_train import TINY_GROUNDING, TINY_OVERRIDES
+from test_train import TINY_GROUNDING
 
 out = Path(sys.argv[1])
 assert jax.device_count() == 2, jax.devices()
-base = run_config(TINY_OVERRIDES + [f"out_dir={out}", "total_steps=80"])  # 2 updates of 4 envs x 10 steps
-one = Trainer(base, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
-two = copy.copy(one)  # the same world and grounding model, its programs split over both devices
-two.cfg = dataclasses.replace(base, devices=2)
-two.build_programs()
+base = RunConfig.from_dict(json.loads((out / "one" / "config.json").read_text()))  # the parent's one-device run
+two = Trainer(dataclasses.replace(base, devices=2), grounding_params=init_grounding(jax.random.PRNGKey(0),
+                                                                                    TINY_GROUNDING))
 report = {}
 
 def layout(runner):
@@ -130,14 +132,11 @@ def layout(runner):
             "param_shards": [list(s.data.shape) == list(param.shape) for s in param.addressable_shards]}
 
 report["init"] = layout(two.init_seeds())
-train(dataclasses.replace(base, out_dir=str(out / "one")), trainer=one)  # straight, on one device
 sharded = dataclasses.replace(two.cfg, out_dir=str(out / "two"))
 train(sharded, max_chunks=1, trainer=two)  # "killed" after a sharded checkpoint ...
 report["restored"] = layout(restore_runner(checkpoint_manager(out / "two"), two.abstract_runner()))
 train(sharded, trainer=two)  # ... and resumed from it
-moved = dataclasses.replace(base, out_dir=str(out / "moved"))
-train(moved, max_chunks=1, trainer=one)  # a one-device checkpoint, resumed on two devices
-train(dataclasses.replace(moved, devices=2), trainer=two)
+train(dataclasses.replace(sharded, out_dir=str(out / "moved")), trainer=two)  # the parent's one-device checkpoint
 print("REPORT " + json.dumps(report))
 """
 
@@ -148,7 +147,14 @@ def read_rows(path):
 
 
 def test_a_run_split_over_two_devices_computes_the_one_device_run(tmp_path):
-    # XLA:CPU at optimisation level 0 compiles the tiny programs several times faster; both runs use it
+    # the one-device runs here, on test_train's tiny trainer (its programs a compile-cache hit once test_train has
+    # compiled them); a child with two devices trains the same run split over both and resumes the one-device one
+    base = run_config(TINY_OVERRIDES + [f"out_dir={tmp_path / 'one'}", "total_steps=120"])
+    one = Trainer(base, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
+    one.compile()  # as test_train's fixture compiles them
+    train(dataclasses.replace(base, total_steps=80), trainer=one)  # 2 updates of 4 envs x 10 steps
+    train(dataclasses.replace(base, out_dir=str(tmp_path / "moved"), total_steps=80), max_chunks=1, trainer=one)
+    # XLA:CPU at optimisation level 0 compiles the child's tiny programs several times faster
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=2 "
                "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
     done = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path), str(TESTS)], env=env, capture_output=True,
