@@ -1,6 +1,8 @@
 """The agent network and PPO on tiny shapes: GAE against NumPy, chunked BPTT against a full pass, GRU resets at
 episode starts, the action distribution, and PPO learning a toy task."""
 
+import functools
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -15,6 +17,7 @@ TINY = AgentConfig(task_rep="copl", task_rep_dim=6, num_tasks=2, branch_width=8,
 D = 4
 
 
+@functools.partial(jax.jit, static_argnums=1)  # one program per shape, not one per random draw
 def random_inputs(key, shape):
     ks = jax.random.split(key, 6)
     x = dummy_input(TINY, D, shape)
@@ -28,7 +31,7 @@ def random_inputs(key, shape):
 @pytest.fixture(scope="module")
 def net_params():
     net = ActorCritic(TINY)
-    return net, init_agent(jax.random.PRNGKey(0), net, D)
+    return net, jax.jit(lambda key: init_agent(key, net, D))(jax.random.PRNGKey(0))  # one program, not one per op
 
 
 def numpy_gae(r, v, d, last, gamma, lam):
@@ -72,17 +75,22 @@ def test_chunked_bptt_equals_full_sequence(net_params):
     starts = jnp.zeros((t_len, b), bool).at[0].set(True).at[7, 1].set(True).at[13, 2].set(True)
     h0 = jnp.zeros((b, TINY.hidden_size))
 
-    # the full pass, recording the hidden state carried into each step (what the rollout stores)
-    def step(h, xs):
-        x, s = xs
-        h_new, dist, value = net.apply(params, h, x, s)
-        return h_new, (h, dist.move_logits, value)
+    @jax.jit  # both passes in one program (op by op, each op compiles on its own)
+    def passes(params, inputs, starts):
+        # the full pass, recording the hidden state carried into each step (what the rollout stores)
+        def step(h, xs):
+            x, s = xs
+            h_new, dist, value = net.apply(params, h, x, s)
+            return h_new, (h, dist.move_logits, value)
 
-    _, (hiddens, logits, values) = jax.lax.scan(step, h0, (inputs, starts))
-    chunks = jax.tree.map(lambda x: to_chunks(x, chunk), (inputs, starts, hiddens))
-    _, dist_c, values_c = unroll(net, params, chunks[2][0], chunks[0], chunks[1])
-    np.testing.assert_allclose(values_c, to_chunks(values, chunk), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(dist_c.move_logits, to_chunks(logits, chunk), rtol=1e-5, atol=1e-6)
+        _, (hiddens, logits, values) = jax.lax.scan(step, h0, (inputs, starts))
+        chunks = jax.tree.map(lambda x: to_chunks(x, chunk), (inputs, starts, hiddens))
+        _, dist_c, values_c = unroll(net, params, chunks[2][0], chunks[0], chunks[1])
+        return values_c, to_chunks(values, chunk), dist_c.move_logits, to_chunks(logits, chunk)
+
+    values_c, values, logits_c, logits = passes(params, inputs, starts)
+    np.testing.assert_allclose(values_c, values, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(logits_c, logits, rtol=1e-5, atol=1e-6)
 
 
 def test_to_chunks_layout():
@@ -96,11 +104,12 @@ def test_hidden_state_resets_at_episode_start(net_params):
     net, params = net_params
     x = random_inputs(jax.random.PRNGKey(2), (4,))
     stale = jax.random.normal(jax.random.PRNGKey(3), (4, TINY.hidden_size)) * 3
-    h_reset, dist_reset, v_reset = net.apply(params, stale, x, jnp.ones(4, bool))
-    h_fresh, dist_fresh, v_fresh = net.apply(params, jnp.zeros((4, TINY.hidden_size)), x, jnp.zeros(4, bool))
+    apply = jax.jit(net.apply)  # three calls of one program
+    h_reset, dist_reset, v_reset = apply(params, stale, x, jnp.ones(4, bool))
+    h_fresh, dist_fresh, v_fresh = apply(params, jnp.zeros((4, TINY.hidden_size)), x, jnp.zeros(4, bool))
     np.testing.assert_allclose(h_reset, h_fresh, rtol=1e-6)
     np.testing.assert_allclose(v_reset, v_fresh, rtol=1e-6)
-    _, _, v_stale = net.apply(params, stale, x, jnp.zeros(4, bool))
+    _, _, v_stale = apply(params, stale, x, jnp.zeros(4, bool))
     assert not np.allclose(v_stale, v_fresh)  # without the reset the old state does matter
 
 
