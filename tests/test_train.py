@@ -319,9 +319,10 @@ def test_chunked_grounding_forward_equals_one_batch(tiny_trainer):
 
     rgb = jax.random.randint(jax.random.PRNGKey(1), (21, 8, 12, 3), 0, 256).astype(jnp.uint8)  # 21 = 2 x 8 + 5
     params = tiny_trainer.grounder.params
+    wholes = jax.jit(encode_frames)(params, rgb)  # one program (op by op, each op would compile on its own)
     for chunk in (8, 16):  # 8: three calls of 7 frames; 16: two calls of 11, one frame padded
         chunked_fn = jax.jit(lambda p, x: encode_frames_chunked(p, x, chunk))
-        for whole, chunked in zip(encode_frames(params, rgb), chunked_fn(params, rgb)):
+        for whole, chunked in zip(wholes, chunked_fn(params, rgb)):
             assert whole.shape == chunked.shape
             np.testing.assert_allclose(chunked, whole, rtol=1e-4, atol=1e-5)
 
