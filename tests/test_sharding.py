@@ -16,13 +16,12 @@ import pytest
 
 from copl_jax import cli
 from copl_jax.distributed import initialize_distributed
-from copl_jax.grounding.clip import init_grounding
-from copl_jax.train import Trainer, run_config
+from copl_jax.train import run_config
 from copl_jax.train.config import RunConfig
 from copl_jax.train.run import (RESUMABLE_DIFFERENCES, _check_same_run, checkpoint_manager, load_run, restore_runner,
                                 train)
 from copl_jax.train.sharding import ShardingError, device_count, mesh_shape
-from test_train import TINY_GROUNDING, TINY_OVERRIDES
+from test_train import make_tiny_trainer
 
 TESTS = Path(__file__).resolve().parent
 
@@ -112,16 +111,14 @@ from pathlib import Path
 sys.path.insert(0, sys.argv[2])
 import jax
 
-from copl_jax.grounding.clip import init_grounding
 from copl_jax.train import Trainer, RunConfig
 from copl_jax.train.run import checkpoint_manager, restore_runner, train
-from test_train import TINY_GROUNDING
+from test_train import tiny_grounding_params
 
 out = Path(sys.argv[1])
 assert jax.device_count() == 2, jax.devices()
 base = RunConfig.from_dict(json.loads((out / "one" / "config.json").read_text()))  # the parent's one-device run
-two = Trainer(dataclasses.replace(base, devices=2), grounding_params=init_grounding(jax.random.PRNGKey(0),
-                                                                                    TINY_GROUNDING))
+two = Trainer(dataclasses.replace(base, devices=2), grounding_params=tiny_grounding_params())
 report = {}
 
 def layout(runner):
@@ -149,9 +146,8 @@ def read_rows(path):
 def test_a_run_split_over_two_devices_computes_the_one_device_run(tmp_path):
     # the one-device runs here, on test_train's tiny trainer (its programs a compile-cache hit once test_train has
     # compiled them); a child with two devices trains the same run split over both and resumes the one-device one
-    base = run_config(TINY_OVERRIDES + [f"out_dir={tmp_path / 'one'}", "total_steps=120"])
-    one = Trainer(base, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
-    one.compile()  # as test_train's fixture compiles them
+    one = make_tiny_trainer(tmp_path / "one")
+    base = one.cfg
     train(dataclasses.replace(base, total_steps=80), trainer=one)  # 2 updates of 4 envs x 10 steps
     train(dataclasses.replace(base, out_dir=str(tmp_path / "moved"), total_steps=80), max_chunks=1, trainer=one)
     # XLA:CPU at optimisation level 0 compiles the child's tiny programs several times faster

@@ -27,12 +27,21 @@ def tiny_config(tmp_path, *extra) -> RunConfig:
     return run_config(TINY_OVERRIDES + [f"out_dir={tmp_path}", *extra])
 
 
+def tiny_grounding_params():
+    return init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING)
+
+
+def make_tiny_trainer(out_dir) -> Trainer:
+    """The tiny trainer, both programs compiled at once ahead of time as train() does. test_sharding builds this
+    one too, so whichever worker compiles it first fills the shared cache for the other."""
+    trainer = Trainer(tiny_config(out_dir, "total_steps=120"), grounding_params=tiny_grounding_params())
+    trainer.compile()
+    return trainer
+
+
 @pytest.fixture(scope="module")
 def tiny_trainer(tmp_path_factory):
-    cfg = tiny_config(tmp_path_factory.mktemp("run"), "total_steps=120")
-    trainer = Trainer(cfg, grounding_params=init_grounding(jax.random.PRNGKey(0), TINY_GROUNDING))
-    trainer.compile()  # both programs at once, ahead of time, as train() does
-    return trainer
+    return make_tiny_trainer(tmp_path_factory.mktemp("run"))
 
 
 @pytest.fixture(scope="module")
