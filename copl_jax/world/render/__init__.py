@@ -27,10 +27,12 @@ per pixel and is computed once behind a loop boundary (``_materialize``).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import chex
+import jax
 import jax.numpy as jnp
 from jax import lax
 
@@ -56,6 +58,10 @@ class Frame(NamedTuple):
     depth: chex.Array  # float32[H, W], distance along the ray (inf: nothing within the view distance)
 
 
+# A jit of its own: every program that draws frames (a trainer's step, an evaluation, the scene sampler) reuses one
+# traced renderer from JAX's trace cache instead of tracing its ~7,500 operations again; XLA inlines the call, so the
+# compiled program is the same.
+@functools.partial(jax.jit, static_argnames=("image_height", "image_width", "vertical_fov", "view_distance"))
 def render_view(
     blocks: chex.Array,
     mobs: MobState,
