@@ -58,10 +58,11 @@ class Frame(NamedTuple):
     depth: chex.Array  # float32[H, W], distance along the ray (inf: nothing within the view distance)
 
 
-# A jit of its own: every program that draws frames (a trainer's step, an evaluation, the scene sampler) reuses one
-# traced renderer from JAX's trace cache instead of tracing its ~7,500 operations again; XLA inlines the call, so the
-# compiled program is the same.
-@functools.partial(jax.jit, static_argnames=("image_height", "image_width", "vertical_fov", "view_distance"))
+# A jit of its own: every program that draws frames (a trainer's step, an evaluation, the scene sampler) takes the
+# traced renderer (~7,500 operations) from JAX's trace cache. inline=True splices it into the caller's jaxpr, so the
+# compiled program is the one an unjitted renderer gives (a nested call left XLA a few different fusions).
+@functools.partial(jax.jit, static_argnames=("image_height", "image_width", "vertical_fov", "view_distance"),
+                   inline=True)
 def render_view(
     blocks: chex.Array,
     mobs: MobState,
