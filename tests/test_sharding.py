@@ -119,6 +119,7 @@ out = Path(sys.argv[1])
 assert jax.device_count() == 2, jax.devices()
 base = RunConfig.from_dict(json.loads((out / "one" / "config.json").read_text()))  # the parent's one-device run
 two = Trainer(dataclasses.replace(base, devices=2), grounding_params=tiny_grounding_params())
+two.compile()  # both programs ahead of time, as train() does: init_seeds and train() below then reuse them
 report = {}
 
 def layout(runner):
