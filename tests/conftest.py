@@ -28,14 +28,14 @@ _DEAREST_FIRST = ("test_train.py", "test_grounding_pretrain.py", "test_sharding.
 
 _CACHE_ENV = "COPL_JAX_CACHE"  # copl_jax.train's command line reads it too, so child processes share the cache
 _OWNED = "_COPL_TEST_CACHE_OWNER"
-_PROFILE_TOP = 25  # compiles listed in the summary
+_PROFILE_TOP = 25  # tests and programs listed in the summary
 
-_profiling = os.environ.get("COPL_TEST_XLA_DEFAULTS") != "1"
+_SHARED_CACHE = os.environ.get("COPL_TEST_XLA_DEFAULTS") != "1"
 _compiles: list[tuple[str, str, float, bool]] = []  # (test id, program, seconds, loaded from the cache)
 _test = {"id": "(collection)"}
 _hit = threading.local()  # a cache hit is reported just before its compile's duration, on the same thread
 
-if _profiling:
+if _SHARED_CACHE:
     if _CACHE_ENV not in os.environ:  # the first process (pytest, or xdist's controller) makes it; workers inherit
         os.environ[_CACHE_ENV] = tempfile.mkdtemp(prefix="copl_jax_test_xla_")
         os.environ[_OWNED] = str(os.getpid())
@@ -78,14 +78,14 @@ def pytest_runtest_logstart(nodeid, location):
 
 
 def pytest_sessionfinish(session):
-    if _profiling and _compiles:  # each process (worker or not) leaves its own file for the summary
+    if _SHARED_CACHE and _compiles:  # each process (worker or not) leaves its own file for the summary
         _profile_dir().mkdir(exist_ok=True)
         lines = [f"{seconds:.3f}\t{int(hit)}\t{test}\t{name}" for test, name, seconds, hit in _compiles]
         (_profile_dir() / f"{os.getpid()}.tsv").write_text("\n".join(lines) + "\n")
 
 
 def pytest_terminal_summary(terminalreporter):
-    if not _profiling or not _profile_dir().is_dir():
+    if not _SHARED_CACHE or not _profile_dir().is_dir():
         return
     rows = [line.split("\t") for f in sorted(_profile_dir().glob("*.tsv")) for line in f.read_text().splitlines()]
     misses = sorted(((float(s), t, n) for s, hit, t, n in rows if hit == "0"), reverse=True)
