@@ -1,7 +1,8 @@
 """The first-person renderer: camera geometry, occlusion, class coverage, batching, and agreement with a brute-force
 NumPy ray caster (tests/render_reference.py).
 
-Frames are 20 x 32 so that each test is a handful of milliseconds after one compile per world shape.
+Frames are 20 x 32 and every world but the tall one is 32 x 24 x 32, so the file compiles three programs (a frame,
+a batch of three frames, a tall world's frame) and each test is then a handful of milliseconds.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 import pytest
 
 from copl_jax.world import render as R
-from copl_jax.world.blocks import BIOME, BLOCK
+from copl_jax.world.blocks import BIOME, BLOCK, BLOCK_NAMES
 from copl_jax.world.classes import CLASS, CLASS_NAMES, NUM_CLASSES, SKY_CLASS
 from copl_jax.world.mob_types import MOB_NAMES
 from copl_jax.world.terrain import generate_terrain
@@ -33,8 +34,23 @@ def _render():
     return jax.jit(R.render)
 
 
+@functools.cache
+def _render_batch():
+    return jax.jit(jax.vmap(R.render, in_axes=(0, None)))
+
+
 def frame(state, params=PARAMS):
     rgb, seg = _render()(state, params)
+    return np.asarray(rgb), np.asarray(seg)
+
+
+def frames(states):
+    """Three states rendered as one vmapped batch (every batch here has three, so one program serves them)."""
+    assert len(states) == 3, len(states)
+    rgb, seg = _render_batch()(jax.tree.map(lambda *xs: jnp.stack(xs), *states), PARAMS)
+    chex.assert_shape(rgb, (3, H, W, 3))
+    chex.assert_shape(seg, (3, H, W))
+    assert rgb.dtype == jnp.uint8 and seg.dtype == jnp.int32
     return np.asarray(rgb), np.asarray(seg)
 
 
@@ -197,16 +213,21 @@ def test_vmap_over_states_matches_single_renders():
                           mobs=[("horse", ahead, yaw)])
 
     states = [state(yaw, pitch) for yaw, pitch in ((0.0, 0.0), (90.0, 10.0), (200.0, -15.0))]
-    batch = jax.tree.map(lambda *xs: jnp.stack(xs), *states)
-    rgb, seg = jax.jit(jax.vmap(R.render, in_axes=(0, None)))(batch, PARAMS)
-    chex.assert_shape(rgb, (3, H, W, 3))
-    chex.assert_shape(seg, (3, H, W))
-    assert rgb.dtype == jnp.uint8 and seg.dtype == jnp.int32
+    rgb, seg = frames(states)
     for i, state in enumerate(states):
         one_rgb, one_seg = frame(state)
-        np.testing.assert_array_equal(np.asarray(seg[i]), one_seg)
-        assert np.abs(np.asarray(rgb[i]).astype(int) - one_rgb).max() <= 1
-    assert (np.asarray(seg) == CLASS["horse"]).any(axis=(1, 2)).all()
+        np.testing.assert_array_equal(seg[i], one_seg)
+        assert np.abs(rgb[i].astype(int) - one_rgb).max() <= 1
+    assert (seg == CLASS["horse"]).any(axis=(1, 2)).all()
+
+
+def test_batch_of_other_views_differs_and_shows_the_sky():
+    states = [make_state(flat_world(SHAPE, GROUND), AGENT, yaw=float(y), mobs=[("pig", (16.5, GROUND, 12.0), 0.0)])
+              for y in (0, 90, 180)]
+    _, seg = frames(states)
+    np.testing.assert_array_equal(seg[1], frame(states[1])[1])
+    assert not np.array_equal(seg[0], seg[2])  # different views differ
+    assert (seg[0] == SKY_CLASS).any()  # a sky above the horizon
 
 
 def test_tall_worlds_render_the_same():
@@ -282,3 +303,79 @@ def test_agrees_with_the_reference_on_a_crowd_of_animals():
     ref_seg, ref_depth = _reference(state)
     assert (seg == ref_seg).mean() >= 0.99
     assert len({c for c in np.unique(ref_seg) if c >= CLASS["cow"]}) == 5  # four animals and the drop
+
+
+# ---------------------------------------------------------------------------------------- hand-placed scenes
+AGENT = (16.5, GROUND, 8.5)  # on the grass of a flat world, looking along +z at yaw 0
+
+
+def test_a_block_in_the_empty_sky_lands_at_the_centre():
+    blocks = np.zeros(SHAPE, np.uint8)
+    blocks[16, 5, 14] = BLOCK["stone"]  # eye at y = 5.62, cell y in [5, 6): straight ahead at distance ~5.5
+    mask = frame(make_state(blocks, AGENT))[1] == CLASS["stone"]
+    assert mask.any()
+    r, c = centroid(mask)
+    assert abs(r - (H - 1) / 2) < 1.5 and abs(c - (W - 1) / 2) < 1.0
+    right = centroid(frame(make_state(blocks, AGENT, yaw=20.0))[1] == CLASS["stone"])
+    down = centroid(frame(make_state(blocks, AGENT, pitch=20.0))[1] == CLASS["stone"])
+    assert right[1] < c - 2  # turning right moves what is ahead to the left of the image
+    assert down[0] < r - 2  # looking down moves it up
+
+
+def test_occlusion_between_blocks_and_animals_both_ways():
+    blocks = flat_world(SHAPE, GROUND)
+    blocks[15:18, 4:7, 11] = BLOCK["stone"]  # a wall 2.5 blocks ahead
+    seg = frame(make_state(blocks, AGENT, mobs=[("cow", (16.5, GROUND, 14.5), 90.0)]))[1]
+    assert not (seg == CLASS["cow"]).any() and (seg == CLASS["stone"]).any()  # the wall hides the cow
+    blocks = flat_world(SHAPE, GROUND)
+    blocks[15:18, 4:7, 16] = BLOCK["stone"]  # the wall behind the cow
+    with_cow = frame(make_state(blocks, AGENT, mobs=[("cow", (16.5, GROUND, 12.5), 90.0)]))[1]
+    without = frame(make_state(blocks, AGENT))[1]
+    cow = with_cow == CLASS["cow"]
+    assert cow.sum() >= 10 and (without[cow] == CLASS["stone"]).sum() >= 5  # the cow hides part of the wall
+    assert np.array_equal(with_cow[~cow], without[~cow])
+
+
+def test_every_block_animal_and_drop_is_drawn_as_its_class():
+    """Each block as a wall ahead, each animal, a dropped item and the sky, one scene each."""
+    seen = set()
+    for name in BLOCK_NAMES[1:]:
+        blocks = flat_world(SHAPE, GROUND)
+        blocks[14:19, 4:7, 11:13] = BLOCK[name]
+        seen |= set(np.unique(frame(make_state(blocks, AGENT))[1]).tolist())
+    for name in MOB_NAMES:
+        state = make_state(flat_world(SHAPE, GROUND), AGENT, pitch=20.0, mobs=[(name, (16.5, GROUND, 11.0), 90.0)])
+        seen |= set(np.unique(frame(state)[1]).tolist())
+    drop = make_state(flat_world(SHAPE, GROUND), AGENT, pitch=45.0, drops=[("wool", (16.5, GROUND + 0.125, 10.0))])
+    seen |= set(np.unique(frame(drop)[1]).tolist())
+    seen |= set(np.unique(frame(make_state(flat_world(SHAPE, GROUND), AGENT, pitch=-60.0))[1]).tolist())
+    missing = [CLASS_NAMES[c] for c in range(len(CLASS_NAMES)) if c not in seen]
+    assert not missing, f"never drawn: {missing}"
+
+
+def _forest_scenes():
+    forest = flat_world(SHAPE, GROUND)
+    forest[20, 4:8, 14] = BLOCK["log"]
+    forest[18:23, 8:10, 12:17] = BLOCK["leaves"]
+    forest[14, 4, 12] = BLOCK["red_flower"]
+    forest[17, 4, 11] = BLOCK["tall_grass"]
+    forest[10:13, 3, 12:20] = BLOCK["water"]
+    forest[13:15, 3, 16:19] = BLOCK["sand"]
+    return [
+        make_state(forest, AGENT, yaw=0.0, pitch=10.0,
+                   mobs=[("cow", (15.0, 4.0, 13.0), 30.0), ("chicken", (18.0, 4.0, 11.5), 200.0)],
+                   drops=[("wool", (16.5, 4.125, 10.5))]),
+        make_state(forest, (12.5, 4.0, 20.5), yaw=150.0, pitch=25.0,
+                   mobs=[("horse", (14.0, 4.0, 16.0), 90.0), ("spider", (11.0, 4.0, 17.0), 0.0)]),
+        make_state(forest, AGENT, yaw=-30.0, pitch=-20.0, mobs=[("llama", (18.5, 4.0, 12.5), 270.0)]),
+    ]
+
+
+def test_hand_placed_forest_scenes_agree_with_the_reference():
+    states = _forest_scenes()
+    _, seg = frames(states)
+    for i, state in enumerate(states):
+        ref, _ = _reference(state)
+        agree = (seg[i] == ref).mean()
+        assert len(np.unique(ref)) >= 4, i  # the scene shows several things
+        assert agree >= 0.99, f"scene {i}: only {agree:.1%} of pixels agree"
