@@ -486,6 +486,16 @@ def learning_curves(panels: list[tuple[str, list[tuple[str, list[Cell], str]]]],
 
 
 def command_line(prog: str, argv: list[str]) -> str:
-    """The command a table's header shows: the script and the keys that say what was run (not how long)."""
+    """The command a table's header shows: the script and the keys that say what was run (not how long), its
+    folders as ``portable`` shows them, so the header names no path of the machine that ran it."""
     kept = [a for a in argv if not a.startswith(("max_minutes=", "stage=", "eval_minutes=", "progress="))]
-    return " ".join([prog, *kept]).strip()
+    shown = []
+    for arg in kept:
+        key, eq, value = arg.partition("=")
+        shown.append(f"{key}={portable(value)}" if eq and key.endswith("_dir") and value != "null" else arg)
+    return " ".join([prog, *shown]).strip()
+
+
+def runs_home(given: str | Path | None, name: str) -> Path:
+    """A table's runs folder: ``given`` (a ``runs_dir=``), else ``~/copl_runs/NAME``."""
+    return Path(given or Path.home() / "copl_runs" / name).expanduser()

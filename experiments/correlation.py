@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     args = COMMAND.parse(argv)
     results_dir = experiment.in_repo(args.results_dir)
-    runs_dir = Path(args.runs_dir or Path.home() / "copl_runs" / "single").expanduser()
+    runs_dir = experiment.runs_home(args.runs_dir, "single")
     rows, sources = [], {}
     with cli.user_errors():
         for task in args.tasks:

@@ -134,7 +134,7 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def runs_dir(args) -> Path:
-    return Path(args.runs_dir or Path.home() / "copl_runs" / f"multitask_{args.domain}").expanduser()
+    return experiment.runs_home(args.runs_dir, f"multitask_{args.domain}")
 
 
 def plan(args) -> list[Cell]:

@@ -33,6 +33,7 @@ from copl_jax import cli, experiment
 from copl_jax.experiment import ROOT
 
 HUNTS = ("hunt_cow", "hunt_sheep", "hunt_pig", "hunt_chicken")
+RUNS = "single"  # the runs folder under ~/copl_runs (experiments/correlation.py reads it too)
 FOCAL_COEF, KERNEL_SIGMA = 5.0, 3.0  # the paper's lambda and sigma = grid / 3: no suffix in a cell's key
 # table -> its cells in training order, each (task, reward, focal_coef, kernel_sigma)
 TABLES = {
@@ -82,7 +83,7 @@ COMMAND = cli.Command(
     cli.Key("table", cli.Choice(*TABLES), "1", "1 (Table 1), 2 (Table 2), harvest, lambda or sigma (appendix)"),
     cli.Key("tasks", cli.List(cli.Choice(*ALL_TASKS)), (), "only these of the table's tasks; empty: all"),
     cli.Key("rewards", cli.List(cli.Choice(*ALL_REWARDS)), (), "only these of the table's rewards; empty: all"),
-    *experiment.drive_keys("~/copl_runs/single", "experiments/results/single_task", "the paper's budget (1M)",
+    *experiment.drive_keys(f"~/copl_runs/{RUNS}", "experiments/results/single_task", "the paper's budget (1M)",
                            "evaluation episodes per cell", 10.0),
     examples=("python experiments/single_task.py table=1 rewards=focal seeds=2",
               "python experiments/single_task.py table=2 max_minutes=150"),
@@ -137,7 +138,7 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def runs_dir(args) -> Path:
-    return Path(args.runs_dir or Path.home() / "copl_runs" / "single").expanduser()
+    return experiment.runs_home(args.runs_dir, RUNS)
 
 
 def results_path(args) -> Path:

@@ -216,3 +216,13 @@ def test_portable_paths(monkeypatch):
         assert experiment.portable(Path.home() / "copl_runs" / "single") == "~/copl_runs/single"
         assert experiment.portable("~/copl_runs/single") == "~/copl_runs/single"
     assert experiment.portable("/nonexistent-copl-test/runs") == "/nonexistent-copl-test/runs"
+
+
+def test_command_line_shows_folders_portably(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    argv = ["table=1", f"results_dir={ROOT / 'experiments' / 'results' / 'single_task'}", "max_minutes=150",
+            "runs_dir=null", "seeds=2", "stage=table"]
+    assert experiment.command_line("python experiments/single_task.py", argv) == (
+        "python experiments/single_task.py table=1 results_dir=experiments/results/single_task runs_dir=null seeds=2")
+    assert experiment.runs_home(None, "single") == Path.home() / "copl_runs" / "single"
+    assert experiment.runs_home("~/elsewhere", "single") == Path.home() / "elsewhere"
