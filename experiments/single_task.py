@@ -33,7 +33,7 @@ from copl_jax import cli, experiment
 from copl_jax.experiment import ROOT
 
 HUNTS = ("hunt_cow", "hunt_sheep", "hunt_pig", "hunt_chicken")
-RUNS = "single"  # the runs folder under ~/copl_runs (experiments/correlation.py reads it too)
+RUNS = "single"  # the runs folder under ~/copl_runs; experiments/correlation.py names the same folder
 FOCAL_COEF, KERNEL_SIGMA = 5.0, 3.0  # the paper's lambda and sigma = grid / 3: no suffix in a cell's key
 # table -> its cells in training order, each (task, reward, focal_coef, kernel_sigma)
 TABLES = {
