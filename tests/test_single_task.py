@@ -226,3 +226,47 @@ def test_command_line_shows_folders_portably(monkeypatch):
         "python experiments/single_task.py table=1 results_dir=experiments/results/single_task runs_dir=null seeds=2")
     assert experiment.runs_home(None, "single") == Path.home() / "copl_runs" / "single"
     assert experiment.runs_home("~/elsewhere", "single") == Path.home() / "elsewhere"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(f"experiment_{name}", ROOT / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_behaviour_summary_leaves_episode_ends_out_and_the_table_pools_seeds(tmp_path, capsys):
+    """behaviour.py's figures by hand on a 4-step, 2-env trajectory; a seed-less or policy-less folder is no agent,
+    and no agent at all is refused naming the filters."""
+    import numpy as np
+
+    bh = _load("behaviour")
+    inf = np.inf
+    d = {"distance": np.array([[2.0, inf], [6.0, 4.0], [1.0, 3.0], [9.0, 8.0]]),
+         "in_view": np.array([[True, False], [True, True], [True, True], [False, False]]),
+         "focal": np.array([[0.5, 0.0], [0.1, 0.2], [0.9, 0.3], [0.0, 0.0]]),
+         "mineclip": np.array([[0.2, 0.0], [0.3, 0.1], [0.4, 0.4], [0.0, 0.0]]),
+         "done": np.array([[False, False], [False, False], [True, False], [False, False]])}
+    s = bh.summarise(d)  # the step (2, 0) ends an episode: 7 steps left
+    assert s["steps"] == 7 and s["episodes_ended"] == 1
+    assert s["in_view"] == pytest.approx(4 / 7)
+    assert s["distance_in_view"] == pytest.approx(3.5)  # median of 2, 6, 4, 3
+    assert s["in_reach"] == pytest.approx(2 / 7)  # 2 and 3 (<= 3 blocks)
+    assert s["focal_per_step"] == pytest.approx(1.1 / 7) and s["mineclip_per_step"] == pytest.approx(1.0 / 7)
+
+    rows = [{"task": "hunt_cow", "reward": "mineclip", "seed": seed, **s} for seed in (0, 1)]
+    table = bh.markdown(rows, "python experiments/behaviour.py")
+    assert "| hunt_cow | mineclip | 2 | 57% | 3.5 | 29% | 0.157 | 0.143 | 125.0 |" in table  # 1 end per 8 steps
+
+    runs = tmp_path / "runs"
+    for name in ("hunt_cow-single-mineclip-s1", "hunt_cow-single-mineclip-s0", "hunt_cow-single-mineclip-sx",
+                 "hunt_cow-single-focal-s0"):
+        (runs / name).mkdir(parents=True)
+        (runs / name / "policy.npz").write_bytes(b"")
+    (runs / "hunt_cow-single-sparse-s0").mkdir()  # not finished: no policy
+    found = bh.agents(tmp_path, ("hunt_cow",), ("focal", "mineclip", "sparse"))
+    assert [(t, r, s) for t, r, s, _ in found] == [("hunt_cow", "focal", 0), ("hunt_cow", "mineclip", 0),
+                                                   ("hunt_cow", "mineclip", 1)]
+    with pytest.raises(SystemExit) as e:
+        bh.main([f"results_dir={tmp_path}", "rewards=ndclip"])
+    assert e.value.code == 2 and "rewards=ndclip" in capsys.readouterr().err

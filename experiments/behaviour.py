@@ -1,0 +1,104 @@
+"""What Table 1's trained agents do: how often the target is in sight, how near they get, what each reward pays.
+
+    python experiments/behaviour.py                          # every finished Table 1 run, 4,000 steps each
+    python experiments/behaviour.py rewards=focal,mineclip steps=2000
+
+Each finished run of Table 1 (``runs/TASK-single-REWARD-sSEED``) plays its task for ``steps`` steps in ``envs`` envs
+on a terrain pool no run trained on. Along its trajectory: the share of steps with the target in sight, the median
+distance to it while in sight, the share of steps within the mob reach (``reach_mob``, 3 blocks), and the focal
+reward (denoised map, Gaussian kernel, before its coefficient) and MineCLIP's reward per step, both computed as the
+trainer computes them whichever reward the agent trained on. A reward that pays for the target seen from afar
+shows as a high per-step figure at a large distance. Output: ``experiments/results/single_task/behaviour.{csv,md}``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from copl_jax import cli, experiment
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from correlation import HUNTS, trained_rows
+
+REWARDS = ("focal", "mineclip", "ndclip", "sparse")
+REACH = 3.0  # EnvConfig.reach_mob
+COLUMNS = ["task", "reward", "seed", "steps", "in_view", "distance_in_view", "in_reach", "focal_per_step",
+           "mineclip_per_step", "episodes_ended"]
+COMMAND = cli.Command(
+    "python experiments/behaviour.py", __doc__.splitlines()[0],
+    cli.Key("tasks", cli.List(cli.Choice(*HUNTS), nonempty=True), HUNTS, "the hunting tasks"),
+    cli.Key("rewards", cli.List(cli.Choice(*REWARDS), nonempty=True), REWARDS, "the rewards the agents trained on"),
+    cli.Key("steps", cli.Int(ge=100), 4_000, "steps per agent"),
+    cli.Key("envs", cli.Int(ge=1), 20, "envs run at once"),
+    cli.Key("world_seed", cli.Int(ge=0), 4321, "the terrain pool (training uses 0)"),
+    cli.Key("results_dir", cli.Path(), "experiments/results/single_task",
+            "where Table 1's runs are archived (runs/TASK-single-REWARD-sSEED/policy.npz) and the output goes"),
+)
+
+
+def agents(results_dir: Path, tasks, rewards) -> list[tuple[str, str, int, Path]]:
+    """(task, reward, seed, policy) of every archived Table 1 run, in table order."""
+    found = []
+    for task in tasks:
+        for reward in rewards:
+            for d in sorted((results_dir / "runs").glob(f"{task}-single-{reward}-s*")):
+                seed = d.name.rsplit("-s", 1)[1]
+                if seed.isdigit() and (d / "policy.npz").exists():
+                    found.append((task, reward, int(seed), d / "policy.npz"))
+    return found
+
+
+def summarise(d: dict[str, np.ndarray]) -> dict:
+    keep = ~d["done"]  # an episode's last frame is the final one, not the next state's
+    dist, seen = d["distance"][keep], d["in_view"][keep]
+    return {"steps": int(keep.sum()), "in_view": float(seen.mean()),
+            "distance_in_view": float(np.median(dist[seen])) if seen.any() else float("nan"),
+            "in_reach": float((dist <= REACH).mean()), "focal_per_step": float(d["focal"][keep].mean()),
+            "mineclip_per_step": float(d["mineclip"][keep].mean()), "episodes_ended": int(d["done"].sum())}
+
+
+def markdown(rows: list[dict], command: str) -> str:
+    lines = ["# What Table 1's trained agents do", "",
+             (f"Command: `{command}`. Each trained agent on its task, on a terrain pool no run trained on, mean over "
+             "seeds (n): the share of steps with the target in sight, the median distance to it while in sight "
+             f"(blocks), the share of steps within the mob reach ({REACH:g} blocks), the focal reward per step (before "
+             "its coefficient) and MineCLIP's reward per step along the agent's own trajectory, and episodes ended "
+             "(a hunt ends at a kill of the target or the 200-step limit) per 1,000 steps."), "",
+             ("| task | trained on | n | target in sight | distance in sight | in reach | focal / step | MineCLIP / step "
+             "| episodes / 1k steps |"), "|---" * 9 + "|"]
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["reward"]), []).append(r)
+    for (task, reward), rs in groups.items():
+        mean = {k: np.mean([r[k] for r in rs]) for k in COLUMNS[4:]}
+        per_k = 1000 * sum(r["episodes_ended"] for r in rs) / sum(r["steps"] + r["episodes_ended"] for r in rs)
+        lines.append(f"| {task} | {reward} | {len(rs)} | {100 * mean['in_view']:.0f}% | "
+                     f"{mean['distance_in_view']:.1f} | {100 * mean['in_reach']:.0f}% | {mean['focal_per_step']:.3f} | "
+                     f"{mean['mineclip_per_step']:.3f} | {per_k:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    args = COMMAND.parse(argv)
+    results_dir = experiment.in_repo(args.results_dir)
+    found = agents(results_dir, args.tasks, args.rewards)
+    if not found:
+        COMMAND.refuse(f"no finished Table 1 run under {results_dir / 'runs'} for tasks={','.join(args.tasks)} and "
+                       f"rewards={','.join(args.rewards)}; run `python experiments/single_task.py table=1` first")
+    rows = []
+    with cli.user_errors():
+        for task, reward, seed, policy in found:
+            data = trained_rows(policy, max(args.steps // args.envs, 1), args.envs, args.world_seed)
+            rows.append({"task": task, "reward": reward, "seed": seed, **summarise(data)})
+            print(f"{task} {reward} s{seed}: " + ", ".join(f"{k} {rows[-1][k]:.3g}" for k in COLUMNS[4:]), flush=True)
+        command = " ".join(["python experiments/behaviour.py", *argv])
+        report = experiment.write_report(results_dir / "behaviour", rows, COLUMNS, markdown(rows, command))
+    print(report.read_text())
+
+
+if __name__ == "__main__":
+    main()
