@@ -21,19 +21,17 @@ import numpy as np
 from copl_jax import cli, experiment
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from correlation import HUNTS, trained_rows
+from correlation import PLAY_KEYS, TASKS_KEY, trained_rows
 
 REWARDS = ("focal", "mineclip", "ndclip", "sparse")
 REACH = 3.0  # EnvConfig.reach_mob
 COLUMNS = ["task", "reward", "seed", "steps", "in_view", "distance_in_view", "in_reach", "focal_per_step",
            "mineclip_per_step", "episodes_ended"]
 COMMAND = cli.Command(
-    "python experiments/behaviour.py", __doc__.splitlines()[0],
-    cli.Key("tasks", cli.List(cli.Choice(*HUNTS), nonempty=True), HUNTS, "the hunting tasks"),
+    "python experiments/behaviour.py", __doc__.splitlines()[0], TASKS_KEY,
     cli.Key("rewards", cli.List(cli.Choice(*REWARDS), nonempty=True), REWARDS, "the rewards the agents trained on"),
     cli.Key("steps", cli.Int(ge=100), 4_000, "steps per agent"),
-    cli.Key("envs", cli.Int(ge=1), 20, "envs run at once"),
-    cli.Key("world_seed", cli.Int(ge=0), 4321, "the terrain pool (training uses 0)"),
+    *PLAY_KEYS,
     cli.Key("results_dir", cli.Path(), "experiments/results/single_task",
             "where Table 1's runs are archived (runs/TASK-single-REWARD-sSEED/policy.npz) and the output goes"),
 )

@@ -31,12 +31,14 @@ HUNTS = ("hunt_cow", "hunt_sheep", "hunt_pig", "hunt_chicken")
 PAPER = {"focal": {"hunt_cow": -0.704, "hunt_sheep": -0.701, "hunt_pig": -0.761, "hunt_chicken": -0.835},
          "mineclip": {"hunt_cow": -0.374, "hunt_sheep": -0.585, "hunt_pig": -0.460, "hunt_chicken": -0.544}}
 COLUMNS = ["reward", "task", "spearman", "steps", "source", "spearman_in_view"]
+TASKS_KEY = cli.Key("tasks", cli.List(cli.Choice(*HUNTS), nonempty=True), HUNTS, "the hunting tasks")
+# how the trained agents are played (experiments/behaviour.py plays them the same way)
+PLAY_KEYS = (cli.Key("envs", cli.Int(ge=1), 20, "envs run at once"),
+             cli.Key("world_seed", cli.Int(ge=0), 4321, "the terrain pool (training uses 0)"))
 COMMAND = cli.Command(
-    "python experiments/correlation.py", __doc__.splitlines()[0],
-    cli.Key("tasks", cli.List(cli.Choice(*HUNTS), nonempty=True), HUNTS, "the hunting tasks"),
+    "python experiments/correlation.py", __doc__.splitlines()[0], TASKS_KEY,
     cli.Key("steps", cli.Int(ge=100), 10_000, "steps per task (split over the trained seeds; the expert's too)"),
-    cli.Key("envs", cli.Int(ge=1), 20, "envs run at once"),
-    cli.Key("world_seed", cli.Int(ge=0), 4321, "the terrain pool (training uses 0)"),
+    *PLAY_KEYS,
     cli.Key("results_dir", cli.Path(), "experiments/results/single_task",
             "where Table 1's runs are kept (runs/TASK-single-focal-sSEED/policy.npz) and the output goes"),
     cli.Key("runs_dir", cli.Optional(cli.Path()), None,
