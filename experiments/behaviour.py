@@ -19,12 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from copl_jax import cli, experiment
+from copl_jax.world.env import WorldConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the scripts folder is not a package
 from correlation import PLAY_KEYS, TASKS_KEY, trained_rows
 
 REWARDS = ("focal", "mineclip", "ndclip", "sparse")
-REACH = 3.0  # EnvConfig.reach_mob
+REACH = WorldConfig.reach_mob  # how near a mob must be to be hit
 COLUMNS = ["task", "reward", "seed", "steps", "in_view", "distance_in_view", "in_reach", "focal_per_step",
            "mineclip_per_step", "episodes_ended"]
 COMMAND = cli.Command(
