@@ -22,7 +22,7 @@ from copl_jax import cli, experiment
 from copl_jax.world.env import WorldConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the scripts folder is not a package
-from correlation import PLAY_KEYS, TASKS_KEY, trained_rows
+from correlation import PLAY_KEYS, TASKS_KEY, policies, trained_rows
 
 REWARDS = ("focal", "mineclip", "ndclip", "sparse")
 REACH = WorldConfig.reach_mob  # how near a mob must be to be hit
@@ -40,14 +40,8 @@ COMMAND = cli.Command(
 
 def agents(results_dir: Path, tasks, rewards) -> list[tuple[str, str, int, Path]]:
     """(task, reward, seed, policy) of every archived Table 1 run, in table order."""
-    found = []
-    for task in tasks:
-        for reward in rewards:
-            for d in sorted((results_dir / "runs").glob(f"{task}-single-{reward}-s*")):
-                seed = d.name.rsplit("-s", 1)[1]
-                if seed.isdigit() and (d / "policy.npz").exists():
-                    found.append((task, reward, int(seed), d / "policy.npz"))
-    return found
+    return [(task, reward, int(p.parent.name.rsplit("-s", 1)[1]), p)
+            for task in tasks for reward in rewards for p in policies(task, results_dir, None, reward)]
 
 
 def summarise(d: dict[str, np.ndarray]) -> dict:

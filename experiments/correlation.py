@@ -46,11 +46,12 @@ COMMAND = cli.Command(
 )
 
 
-def policies(task: str, results_dir: Path, runs_dir: Path) -> list[Path]:
-    """Table 1's focal policies of ``task``, one per seed: the archived copy, else the run directory's export."""
+def policies(task: str, results_dir: Path, runs_dir: Path | None, reward: str = "focal") -> list[Path]:
+    """Table 1's ``reward`` policies of ``task``, one per seed: the archived copy, else the run directory's export
+    (``runs_dir`` None: the archive only)."""
     found = {}
     for home in (runs_dir, results_dir / "runs"):
-        for d in sorted(home.glob(f"{task}-single-focal-s*")) if home.is_dir() else ():
+        for d in sorted(home.glob(f"{task}-single-{reward}-s*")) if home and home.is_dir() else ():
             if (d / "policy.npz").exists() and d.name.rsplit("-s", 1)[1].isdigit():
                 found[d.name] = d / "policy.npz"  # the archive wins: it comes second
     return list(found.values())
