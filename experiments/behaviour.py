@@ -9,6 +9,9 @@ distance to it while in sight, the share of steps within the mob reach (``reach_
 reward (denoised map, Gaussian kernel, before its coefficient) and MineCLIP's reward per step, both computed as the
 trainer computes them whichever reward the agent trained on. A reward that pays for the target seen from afar
 shows as a high per-step figure at a large distance. Output: ``experiments/results/single_task/behaviour.{csv,md}``.
+
+An agent already in that CSV with the same policy file (sha256), envs, world seed and steps is not played again: its
+row is kept, so rerunning after a new cell costs only the new agents (delete the CSV to play them all afresh).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from copl_jax import cli, experiment
+from copl_jax.policy import sha256
 from copl_jax.world.env import WorldConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the scripts folder is not a package
@@ -26,8 +30,10 @@ from correlation import PLAY_KEYS, TASKS_KEY, policies, trained_rows
 
 REWARDS = ("focal", "mineclip", "ndclip", "sparse")
 REACH = WorldConfig.reach_mob  # how near a mob must be to be hit
-COLUMNS = ["task", "reward", "seed", "steps", "in_view", "distance_in_view", "in_reach", "focal_per_step",
-           "mineclip_per_step", "episodes_ended"]
+METRICS = ["in_view", "distance_in_view", "in_reach", "focal_per_step", "mineclip_per_step"]
+# how the row was made: a row is reused only if these match the call's
+PROVENANCE = ["policy_sha256", "envs", "world_seed"]
+COLUMNS = ["task", "reward", "seed", "steps", *METRICS, "episodes_ended", *PROVENANCE]
 COMMAND = cli.Command(
     "python experiments/behaviour.py", __doc__.splitlines()[0], TASKS_KEY,
     cli.Key("rewards", cli.List(cli.Choice(*REWARDS), nonempty=True), REWARDS, "the rewards the agents trained on"),
@@ -66,12 +72,26 @@ def markdown(rows: list[dict], command: str) -> str:
     for r in rows:
         groups.setdefault((r["task"], r["reward"]), []).append(r)
     for (task, reward), rs in groups.items():
-        mean = {k: np.mean([r[k] for r in rs]) for k in COLUMNS[4:]}
+        mean = {k: np.mean([r[k] for r in rs]) for k in METRICS}
         per_k = 1000 * sum(r["episodes_ended"] for r in rs) / sum(r["steps"] + r["episodes_ended"] for r in rs)
         lines.append(f"| {task} | {reward} | {len(rs)} | {100 * mean['in_view']:.0f}% | "
                      f"{mean['distance_in_view']:.1f} | {100 * mean['in_reach']:.0f}% | {mean['focal_per_step']:.3f} | "
                      f"{mean['mineclip_per_step']:.3f} | {per_k:.1f} |")
     return "\n".join(lines) + "\n"
+
+
+def reusable(old: list[dict], task: str, reward: str, seed: int, sha: str, envs: int, world_seed: int,
+             steps: int) -> dict | None:
+    """The row of ``old`` (read back from the CSV) made by this very policy file, played as asked, as numbers; or
+    None. Every played step is counted once, kept or ending an episode, so the two add up to the steps asked."""
+    for r in old:
+        if (r.get("task"), r.get("reward"), r.get("seed"), r.get("policy_sha256"), r.get("envs"),
+                r.get("world_seed")) == (task, reward, str(seed), sha, str(envs), str(world_seed)) \
+                and int(r["steps"]) + int(r["episodes_ended"]) == steps:
+            return {"task": task, "reward": reward, "seed": seed, "steps": int(r["steps"]),
+                    **{k: float(r[k]) for k in METRICS}, "episodes_ended": int(r["episodes_ended"]),
+                    "policy_sha256": sha, "envs": envs, "world_seed": world_seed}
+    return None
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -82,14 +102,24 @@ def main(argv: list[str] | None = None) -> None:
     if not found:
         COMMAND.refuse(f"no finished Table 1 run under {results_dir / 'runs'} for tasks={','.join(args.tasks)} and "
                        f"rewards={','.join(args.rewards)}; run `python experiments/single_task.py table=1` first")
+    stem = results_dir / "behaviour"
+    old = experiment.read_csv(stem.with_suffix(".csv")) if stem.with_suffix(".csv").exists() else []
+    per_env = max(args.steps // args.envs, 1)
     rows = []
     with cli.user_errors():
         for task, reward, seed, policy in found:
-            data = trained_rows(policy, max(args.steps // args.envs, 1), args.envs, args.world_seed)
-            rows.append({"task": task, "reward": reward, "seed": seed, **summarise(data)})
-            print(f"{task} {reward} s{seed}: " + ", ".join(f"{k} {rows[-1][k]:.3g}" for k in COLUMNS[4:]), flush=True)
+            sha = sha256(policy)
+            row = reusable(old, task, reward, seed, sha, args.envs, args.world_seed, per_env * args.envs)
+            kept = row is not None
+            if not kept:
+                data = trained_rows(policy, per_env, args.envs, args.world_seed)
+                row = {"task": task, "reward": reward, "seed": seed, **summarise(data), "policy_sha256": sha,
+                       "envs": args.envs, "world_seed": args.world_seed}
+            rows.append(row)
+            print(f"{task} {reward} s{seed}{' (kept from the CSV)' if kept else ''}: "
+                  + ", ".join(f"{k} {row[k]:.3g}" for k in METRICS), flush=True)
         command = " ".join(["python experiments/behaviour.py", *argv])
-        report = experiment.write_report(results_dir / "behaviour", rows, COLUMNS, markdown(rows, command))
+        report = experiment.write_report(stem, rows, COLUMNS, markdown(rows, command))
     print(report.read_text())
 
 

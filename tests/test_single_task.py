@@ -270,3 +270,23 @@ def test_behaviour_summary_leaves_episode_ends_out_and_the_table_pools_seeds(tmp
     with pytest.raises(SystemExit) as e:
         bh.main([f"results_dir={tmp_path}", "rewards=ndclip"])
     assert e.value.code == 2 and "rewards=ndclip" in capsys.readouterr().err
+
+
+def test_behaviour_keeps_a_row_only_for_the_same_policy_played_the_same_way(tmp_path):
+    """A row read back from behaviour.csv is reused only when the policy's sha256, envs, world seed and the steps
+    asked all match; the reused row comes back as numbers, and it round-trips through the CSV."""
+    from copl_jax import experiment
+
+    bh = _load("behaviour")
+    row = {"task": "hunt_cow", "reward": "focal", "seed": 1, "steps": 3942, "in_view": 0.5, "distance_in_view": 2.5,
+           "in_reach": 0.25, "focal_per_step": 0.04, "mineclip_per_step": 0.2, "episodes_ended": 58,
+           "policy_sha256": "ab" * 32, "envs": 20, "world_seed": 4321}
+    experiment.write_csv(tmp_path / "b.csv", [row], bh.COLUMNS)
+    old = experiment.read_csv(tmp_path / "b.csv")
+    same = ("hunt_cow", "focal", 1, "ab" * 32, 20, 4321, 4000)
+    assert bh.reusable(old, *same) == row
+    for i, other in ((2, 0), (3, "cd" * 32), (4, 10), (5, 0), (6, 2000), (1, "sparse")):
+        changed = list(same)
+        changed[i] = other
+        assert bh.reusable(old, *changed) is None, changed
+    assert bh.reusable([{k: v for k, v in old[0].items() if k != "policy_sha256"}], *same) is None  # an older CSV
