@@ -406,12 +406,14 @@ def collect(cells: list[Cell], results_dir: Path) -> tuple[list[dict], list[Cell
 
 
 def mean_std(values: list[float], scale: float = 100.0, digits: int = 1) -> str:
-    """``mean ± std (n=N)`` of the finite values (population std), scaled to percent by default; n/a if none."""
+    """``mean ± std (n=N)`` of the finite values (population std), scaled to percent by default; n/a if none. One
+    value has no spread to show, so it gets no ± at all rather than a misleading ± 0."""
     v = np.array(values, float) * scale
     v = v[np.isfinite(v)]
     if not len(v):
         return "n/a"
-    return f"{v.mean():.{digits}f} ± {v.std():.{digits}f} (n={len(v)})"
+    spread = f" ± {v.std():.{digits}f}" if len(v) > 1 else ""
+    return f"{v.mean():.{digits}f}{spread} (n={len(v)})"
 
 
 def runs_table(cells: list[Cell]) -> list[str]:
@@ -473,14 +475,21 @@ def learning_curves(panels: list[tuple[str, list[tuple[str, list[Cell], str]]]],
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1e6:g}M"))
         ax.grid(alpha=0.3)
-        if lines:
-            ax.legend(fontsize=7, loc="upper left")
     for ax in axes[0]:
         ax.set_xlim(0, max(xmax, 1))
     axes[0][0].set_ylabel(f"{ylabel}, mean of {window} updates")
     fig.tight_layout()
+    labels = [ax.get_legend_handles_labels()[1] for ax in axes[0]]
+    if len(panels) > 1 and all(lab == labels[0] for lab in labels):
+        # the same lines in the same colours in every panel: one legend below them all, over no curve
+        fig.legend(*axes[0][0].get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.0),
+                   ncol=min(len(labels[0]), 6), fontsize=8, frameon=False)
+    else:
+        for ax in axes[0]:
+            if ax.get_legend_handles_labels()[1]:
+                ax.legend(fontsize=7, loc="upper left")
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
 

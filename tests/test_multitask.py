@@ -71,6 +71,17 @@ def test_parse_seeds(capsys):
         assert f"error: seeds={bad}; accepted: a count >= 1" in capsys.readouterr().err
 
 
+def test_mean_std_by_hand():
+    """Population std in percent; non-finite values left out; one value shows no spread; none is n/a."""
+    from copl_jax.experiment import mean_std
+
+    assert mean_std([0.5, 0.7]) == "60.0 ± 10.0 (n=2)"
+    assert mean_std([0.2, float("nan"), 0.4, 0.9]) == "50.0 ± 29.4 (n=3)"  # std of 20, 40, 90: sqrt(2600/3)
+    assert mean_std([0.333]) == "33.3 (n=1)"
+    assert mean_std([float("nan")]) == "n/a" and mean_std([]) == "n/a"
+    assert mean_std([-0.7, -0.9], scale=1, digits=3) == "-0.800 ± 0.100 (n=2)"
+
+
 def test_training_hours_sums_segments_across_a_resume(tmp_path):
     _write_csv(tmp_path / "metrics.csv", [{"env_steps": i, "time_s": t} for i, t in enumerate([10, 20, 30, 5, 15])])
     assert mt.training_hours(tmp_path / "metrics.csv") == pytest.approx((30 + 15) / 3600)
@@ -129,7 +140,7 @@ def test_partial_cells_show_their_status_and_add_no_rows(cells, tmp_path):
             rows = list(csv.DictReader(f))
         assert {(r["method"], r["seed"]) for r in rows} == {("copl", "0")} and len(rows) == 8
         table = (results / "table.md").read_text()
-        assert "| hunt a cow | 50.0 ± 0.0 (n=1) | 55.5 ± 13.6 |" in table and "LCRL[t]" not in table
+        assert "| hunt a cow | 50.0 (n=1) | 55.5 ± 13.6 |" in table and "LCRL[t]" not in table
         assert "| copl-pretrained-s1 | 3,840 | 0.50 | 0.00 | training (50%) |" in table
         assert "| lcrl_t-pretrained-s0 | 7,680 | 0.75 | 0.00 | trained, evaluation pending |" in table
         assert "| lcrl_t-pretrained-s1 | 0 | - | - | not started |" in table
@@ -171,7 +182,7 @@ def test_a_kept_run_stands_for_its_cell_on_a_fresh_machine(tmp_path, capsys):
     rebuilt = (results / "table.md").read_text()
     assert rebuilt.replace(f"`python experiments/multitask.py {' '.join(args)}`", "`cmd`") == table
     assert "| copl-pretrained-s0 | 7,680 | 0.75 | 0.05 | done |" in table
-    assert "| hunt a cow | 50.0 ± 0.0 (n=1) | 55.5 ± 13.6 |" in table
+    assert "| hunt a cow | 50.0 (n=1) | 55.5 ± 13.6 |" in table
     assert json.loads((results / "manifest.json").read_text()) == {"copl-pretrained-s0": {"sha256":
                                                                                           "sha-copl-pretrained-s0"}}
     longer = mt.Cell("copl", 0, "hunting", runs, 2 * STEPS, results)

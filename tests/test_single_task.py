@@ -202,7 +202,7 @@ def test_a_kept_run_is_done_on_a_fresh_machine(tmp_path, capsys, monkeypatch, no
          "progress=false")]
     st.main(args + ["stage=table"])
     table1 = (results / "table1.md").read_text()
-    assert "| hunt_cow | 60.0 ± 0.0 (n=1) | 71.3 ± 9.7 |" in table1
+    assert "| hunt_cow | 60.0 (n=1) | 71.3 ± 9.7 |" in table1
     assert "| hunt_cow-single-focal-s0 | 7,680 | 0.75 | 0.05 | done |" in table1
     assert "| hunt_sheep-single-focal-s0 | 0 | - | - | not started |" in table1
 
