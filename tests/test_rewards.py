@@ -211,3 +211,20 @@ def test_sparse_pays_nothing_and_every_reward_carries_the_same_state():
     layouts = {name: jax.tree.structure(make_reward(name).start(views, g)) for name in ("focal", "sparse", "ndclip")}
     assert len(set(layouts.values())) == 1  # the checkpoint layout does not depend on the reward
     assert isinstance(carry, RewardState)
+
+
+def test_the_readme_focal_reward_example_runs_and_prints_what_it_says(capsys):
+    """The README's "in your own project" example, run as written: the shipped model's focal reward on an expert's
+    hunt_cow episode matches the figures its comment quotes."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## The focal reward and the grounding model in your own project", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    quoted = re.search(r"end: \[([^\]]*)\]", code).group(1)
+    got = np.array(printed.strip().strip("[]").split(), float)
+    np.testing.assert_allclose(got, np.array(quoted.split(), float), atol=2e-3)
+    assert (got > 0).all()
