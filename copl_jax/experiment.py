@@ -450,6 +450,7 @@ def learning_curves(panels: list[tuple[str, list[tuple[str, list[Cell], str]]]],
 
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.3), sharey=True, squeeze=False)
     xmax = 0  # one env-step axis for every panel, however far its runs have got
+    colours: dict[str, str] = {}  # a line's colour follows its label, so a panel missing a line shifts no other
     for ax, (title, lines) in zip(axes[0], panels):
         for label, group, column in lines:
             curves = []
@@ -466,7 +467,8 @@ def learning_curves(panels: list[tuple[str, list[tuple[str, list[Cell], str]]]],
             finished = all(c.finished() for c in group)
             text = f"{label} (n={len(group)}{'' if finished else ', training'})"
             mean = np.nanmean(ys, 0)
-            line, = ax.plot(x, mean, "-" if finished else "--", label=text, lw=1.3)
+            colour = colours.setdefault(label, f"C{len(colours) % 10}")
+            line, = ax.plot(x, mean, "-" if finished else "--", label=text, lw=1.3, color=colour)
             xmax = max(xmax, int(x[-1]) if len(x) else 0)
             if len(group) > 1:
                 sem = np.nanstd(ys, 0, ddof=1) / np.sqrt(len(group))

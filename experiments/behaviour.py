@@ -10,8 +10,10 @@ reward (denoised map, Gaussian kernel, before its coefficient) and MineCLIP's re
 trainer computes them whichever reward the agent trained on. A reward that pays for the target seen from afar
 shows as a high per-step figure at a large distance. Output: ``experiments/results/single_task/behaviour.{csv,md}``.
 
-An agent already in that CSV with the same policy file (sha256), envs, world seed and steps is not played again: its
-row is kept, so rerunning after a new cell costs only the new agents (delete the CSV to play them all afresh).
+An agent already in that CSV with the same policy file and grounding weights (their sha256), envs, world seed and
+steps is not played again: its row is kept, so rerunning after a new cell costs only the new agents. The CSV holds the
+agents of the last call only (a call with ``tasks=`` or ``rewards=`` writes just those); delete it to play every agent
+afresh, as after a change to how this script measures.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from copl_jax import cli, experiment
-from copl_jax.policy import sha256
+from copl_jax.grounding import read_manifest
+from copl_jax.grounding.pretrained import ASSETS
+from copl_jax.policy import load_agent, sha256
 from copl_jax.world.env import WorldConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the scripts folder is not a package
@@ -32,7 +36,7 @@ REWARDS = ("focal", "mineclip", "ndclip", "sparse")
 REACH = WorldConfig.reach_mob  # how near a mob must be to be hit
 METRICS = ["in_view", "distance_in_view", "in_reach", "focal_per_step", "mineclip_per_step"]
 # how the row was made: a row is reused only if these match the call's
-PROVENANCE = ["policy_sha256", "envs", "world_seed"]
+PROVENANCE = ["policy_sha256", "grounding_sha256", "envs", "world_seed"]
 COLUMNS = ["task", "reward", "seed", "steps", *METRICS, "episodes_ended", *PROVENANCE]
 COMMAND = cli.Command(
     "python experiments/behaviour.py", __doc__.splitlines()[0], TASKS_KEY,
@@ -80,17 +84,24 @@ def markdown(rows: list[dict], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def reusable(old: list[dict], task: str, reward: str, seed: int, sha: str, envs: int, world_seed: int,
+def grounding_sha256(policy: Path) -> str:
+    """The sha256 of the grounding weights the agent of ``policy`` is played with (its config's, else the shipped)."""
+    cfg = load_agent(policy)[0]
+    return read_manifest(cfg.grounding_path or ASSETS)["sha256"]
+
+
+def reusable(old: list[dict], task: str, reward: str, seed: int, shas: tuple[str, str], envs: int, world_seed: int,
              steps: int) -> dict | None:
-    """The row of ``old`` (read back from the CSV) made by this very policy file, played as asked, as numbers; or
-    None. Every played step is counted once, kept or ending an episode, so the two add up to the steps asked."""
+    """The row of ``old`` (read back from the CSV) made by this very policy file and grounding weights (``shas``),
+    played as asked, as numbers; or None. Every played step is counted once, kept or ending an episode, so the two add
+    up to the steps asked."""
     for r in old:
-        if (r.get("task"), r.get("reward"), r.get("seed"), r.get("policy_sha256"), r.get("envs"),
-                r.get("world_seed")) == (task, reward, str(seed), sha, str(envs), str(world_seed)) \
+        if (r.get("task"), r.get("reward"), r.get("seed"), r.get("policy_sha256"), r.get("grounding_sha256"),
+                r.get("envs"), r.get("world_seed")) == (task, reward, str(seed), *shas, str(envs), str(world_seed)) \
                 and int(r["steps"]) + int(r["episodes_ended"]) == steps:
             return {"task": task, "reward": reward, "seed": seed, "steps": int(r["steps"]),
                     **{k: float(r[k]) for k in METRICS}, "episodes_ended": int(r["episodes_ended"]),
-                    "policy_sha256": sha, "envs": envs, "world_seed": world_seed}
+                    "policy_sha256": shas[0], "grounding_sha256": shas[1], "envs": envs, "world_seed": world_seed}
     return None
 
 
@@ -108,13 +119,13 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     with cli.user_errors():
         for task, reward, seed, policy in found:
-            sha = sha256(policy)
-            row = reusable(old, task, reward, seed, sha, args.envs, args.world_seed, per_env * args.envs)
+            shas = (sha256(policy), grounding_sha256(policy))
+            row = reusable(old, task, reward, seed, shas, args.envs, args.world_seed, per_env * args.envs)
             kept = row is not None
             if not kept:
                 data = trained_rows(policy, per_env, args.envs, args.world_seed)
-                row = {"task": task, "reward": reward, "seed": seed, **summarise(data), "policy_sha256": sha,
-                       "envs": args.envs, "world_seed": args.world_seed}
+                row = {"task": task, "reward": reward, "seed": seed, **summarise(data), "policy_sha256": shas[0],
+                       "grounding_sha256": shas[1], "envs": args.envs, "world_seed": args.world_seed}
             rows.append(row)
             print(f"{task} {reward} s{seed}{' (kept from the CSV)' if kept else ''}: "
                   + ", ".join(f"{k} {row[k]:.3g}" for k in METRICS), flush=True)

@@ -253,7 +253,7 @@ def write_results(args, planned: list[Cell], command: str) -> None:
     results_dir = results_path(args)
     all_rows = []
     for table in TABLES:
-        cells = table_cells(args, table, planned if table == args.table else [])
+        cells = table_cells(args, table, planned)  # every table at this call's seeds: its unstarted cells show too
         if not any(c.home.is_dir() for c in cells):
             continue
         rows, _ = experiment.collect(cells, results_dir)

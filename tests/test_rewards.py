@@ -226,5 +226,7 @@ def test_the_readme_focal_reward_example_runs_and_prints_what_it_says(capsys):
     printed = capsys.readouterr().out
     quoted = re.search(r"end: \[([^\]]*)\]", code).group(1)
     got = np.array(printed.strip().strip("[]").split(), float)
-    np.testing.assert_allclose(got, np.array(quoted.split(), float), atol=2e-3)
+    # within one patch's worth of reward (a patch at the kernel's peak adds 1/160 of it): another CPU or XLA version
+    # may move a patch across the denoising threshold; the cow is in view and paid for on every one of these steps
+    np.testing.assert_allclose(got, np.array(quoted.split(), float), atol=1 / 160 + 1e-3)
     assert (got > 0).all()

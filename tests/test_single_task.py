@@ -137,7 +137,10 @@ def test_a_shared_cell_is_one_run_in_four_tables(focal_runs, capsys):
     assert "| hunt_cow | 70.0 ± 10.0 (n=2) | 71.3 ± 9.7 | n/a | 3.8 ± 4.8 | n/a | 3.5 ± 3.0 |" in table2
     assert "| hunt_cow_double | n/a | 67.0 ± 15.0 | n/a | 14.5 ± 21.8 |" in table2
     assert "| hunt_sheep-single-focal-s0 | 7,680 | 0.75 | 0.05 | done |" in table2
-    assert "not started" not in table2  # only the planned table lists cells with no run
+    # every table lists its cells at the call's seeds, whichever table the call names: the files do not depend on
+    # which table was rebuilt last
+    assert "| hunt_cow-single-focal_raw-s0 | 0 | - | - | not started |" in table2
+    assert "hunt_cow-single-focal_raw-s1" not in table2
     lam, sigma = (results / "lambda.md").read_text(), (results / "sigma.md").read_text()
     assert "| task | lambda = 5 | lambda = 0.5 | lambda = 50 |" in lam
     assert "| hunt_cow | 70.0 ± 10.0 (n=2) | n/a | n/a |" in lam
@@ -272,21 +275,50 @@ def test_behaviour_summary_leaves_episode_ends_out_and_the_table_pools_seeds(tmp
     assert e.value.code == 2 and "rewards=ndclip" in capsys.readouterr().err
 
 
-def test_behaviour_keeps_a_row_only_for_the_same_policy_played_the_same_way(tmp_path):
-    """A row read back from behaviour.csv is reused only when the policy's sha256, envs, world seed and the steps
-    asked all match; the reused row comes back as numbers, and it round-trips through the CSV."""
+def test_behaviour_keeps_a_row_only_for_the_same_policy_played_the_same_way(tmp_path, monkeypatch, capsys):
+    """A row read back from behaviour.csv is reused only when the policy's and the grounding's sha256, envs, world
+    seed and the steps asked all match; the reused row comes back as numbers. Through main: a second call plays no
+    agent again, a changed policy file is played again, and the CSV a call writes is one the next call reuses."""
+    import numpy as np
+
     from copl_jax import experiment
 
     bh = _load("behaviour")
     row = {"task": "hunt_cow", "reward": "focal", "seed": 1, "steps": 3942, "in_view": 0.5, "distance_in_view": 2.5,
            "in_reach": 0.25, "focal_per_step": 0.04, "mineclip_per_step": 0.2, "episodes_ended": 58,
-           "policy_sha256": "ab" * 32, "envs": 20, "world_seed": 4321}
+           "policy_sha256": "ab" * 32, "grounding_sha256": "ef" * 32, "envs": 20, "world_seed": 4321}
     experiment.write_csv(tmp_path / "b.csv", [row], bh.COLUMNS)
     old = experiment.read_csv(tmp_path / "b.csv")
-    same = ("hunt_cow", "focal", 1, "ab" * 32, 20, 4321, 4000)
+    same = ("hunt_cow", "focal", 1, ("ab" * 32, "ef" * 32), 20, 4321, 4000)
     assert bh.reusable(old, *same) == row
-    for i, other in ((2, 0), (3, "cd" * 32), (4, 10), (5, 0), (6, 2000), (1, "sparse")):
+    for i, other in ((2, 0), (3, ("cd" * 32, "ef" * 32)), (3, ("ab" * 32, "00" * 32)), (4, 10), (5, 0), (6, 2000),
+                     (1, "sparse")):
         changed = list(same)
         changed[i] = other
         assert bh.reusable(old, *changed) is None, changed
     assert bh.reusable([{k: v for k, v in old[0].items() if k != "policy_sha256"}], *same) is None  # an older CSV
+
+    played = []
+
+    def fake_rows(policy, steps, envs, world_seed):  # [steps, envs], as trained_rows returns; one episode end
+        played.append(policy.parent.name)
+        done = np.zeros((steps, envs), bool)
+        done[1, 0] = True
+        return {"distance": np.full((steps, envs), 2.0), "in_view": np.ones((steps, envs), bool),
+                "focal": np.full((steps, envs), 0.1), "mineclip": np.full((steps, envs), 0.2), "done": done}
+
+    monkeypatch.setattr(bh, "trained_rows", fake_rows)
+    monkeypatch.setattr(bh, "grounding_sha256", lambda policy: "ef" * 32)
+    for name in ("hunt_cow-single-focal-s0", "hunt_cow-single-mineclip-s0"):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "policy.npz").write_bytes(name.encode())
+    argv = [f"results_dir={tmp_path}", "tasks=hunt_cow", "steps=100", "envs=50"]  # 2 steps per env
+    bh.main(argv)
+    assert played == ["hunt_cow-single-focal-s0", "hunt_cow-single-mineclip-s0"]
+    first = (tmp_path / "behaviour.csv").read_text()
+    bh.main(argv)
+    assert len(played) == 2 and (tmp_path / "behaviour.csv").read_text() == first  # nothing played, same rows
+    (tmp_path / "runs" / "hunt_cow-single-mineclip-s0" / "policy.npz").write_bytes(b"retrained")
+    bh.main(argv)
+    assert played[2:] == ["hunt_cow-single-mineclip-s0"]
+    assert "(kept from the CSV)" in capsys.readouterr().out
