@@ -214,17 +214,19 @@ def test_sparse_pays_nothing_and_every_reward_carries_the_same_state():
 
 
 def test_the_readme_focal_reward_example_runs_and_prints_what_it_says(capsys):
-    """The README's "in your own project" example, run as written: the shipped model's focal reward on an expert's
-    hunt_cow episode matches the figures its comment quotes."""
+    """The README's "in your own project" example, run as written from the repository root: the shipped model's
+    focal reward on five committed frames of an expert's hunt_cow episode matches the figures its comment quotes."""
     import re
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     section = readme.split("## The focal reward and the grounding model in your own project", 1)[1]
     code = section.split("```python\n", 1)[1].split("```", 1)[0]
-    exec(compile(code, "README.md", "exec"), {})
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(Path(__file__).resolve().parents[1])  # the example's image path is the repository's
+        exec(compile(code, "README.md", "exec"), {})
     printed = capsys.readouterr().out
-    quoted = re.search(r"end: \[([^\]]*)\]", code).group(1)
+    quoted = re.search(r"view: \[([^\]]*)\]", code).group(1)
     got = np.array(printed.strip().strip("[]").split(), float)
     # within one patch's worth of reward (a patch at the kernel's peak adds 1/160 of it): another CPU or XLA version
     # may move a patch across the denoising threshold; the cow is in view and paid for on every one of these steps
