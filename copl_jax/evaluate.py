@@ -106,6 +106,15 @@ def outcome_program(trainer, slots: int, episodes: int, steps: int, greedy: bool
     return jax.jit(run)
 
 
+def playing_config(cfg, env: str, num_envs: int, world=None):
+    """The config that plays a trained agent of ``cfg`` on ``env`` in ``num_envs`` envs: one seed on one device
+    (devices=N would have to divide these envs too), and no intrinsic reward. That reward only trains: the policy
+    never sees it, and ND_CLIP's would need the run's novelty predictor, which a policy file does not keep."""
+    return dataclasses.replace(cfg, env=env, world=cfg.world if world is None else world, seeds=1, devices=1,
+                               reward="sparse", final_slots=1, ppo=dataclasses.replace(
+                                   cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length))
+
+
 def evaluation_program(cfg, env: str, episodes: int, greedy: bool = False, world_seed: int | None = None,
                        envs: int | None = None):
     """(trainer, program) for evaluating a run of config ``cfg`` on ``env``: a one-seed, one-device trainer whose
@@ -117,10 +126,7 @@ def evaluation_program(cfg, env: str, episodes: int, greedy: bool = False, world
     if envs is not None and envs < 1:
         raise ValueError(f"envs={envs}; accepted: >= 1 (or None: min(episodes, {EVAL_ENVS}))")
     num_envs = min(episodes, envs or EVAL_ENVS)
-    # one device, whatever the run trained on (devices=N would have to divide these envs too)
-    eval_cfg = dataclasses.replace(cfg, env=env, world=world, seeds=1, devices=1, ppo=dataclasses.replace(
-        cfg.ppo, num_envs=num_envs, minibatches=1, num_steps=cfg.ppo.chunk_length), final_slots=1)
-    trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
+    trainer = Trainer(playing_config(cfg, env, num_envs, world), agent_num_tasks=len(TASKS[cfg.env]))
     return trainer, outcome_program(trainer, num_envs, episodes, max(i.max_steps for i in trainer.env.instructions),
                                     greedy)
 

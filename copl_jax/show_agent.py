@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from pathlib import Path
 
@@ -45,7 +44,7 @@ def heat(m: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
 
 def agent_episode(run: str, env: str, instruction: int, seed_index: int, episode_seed: int, greedy: bool):
     """(rgb [T, H, W, 3], raw maps [T, Hp, Wp], reward maps, instruction text, success) of one episode."""
-    from copl_jax.evaluate import check_transfer
+    from copl_jax.evaluate import check_transfer, playing_config
     from copl_jax.policy import load_agent
     from copl_jax.train.program import Trainer
     from copl_jax.train.rollout import ground, make_grounder
@@ -57,9 +56,7 @@ def agent_episode(run: str, env: str, instruction: int, seed_index: int, episode
         raise ValueError(f"seed={seed_index}; accepted: 0 to {cfg.seeds - 1} (the run trained {cfg.seeds} seed(s))")
     if not 0 <= instruction < len(TASKS[env]):
         raise ValueError(f"instruction={instruction}; accepted: 0..{len(TASKS[env]) - 1} for env={env}")
-    eval_cfg = dataclasses.replace(cfg, env=env, seeds=1, devices=1, final_slots=1, ppo=dataclasses.replace(
-        cfg.ppo, num_envs=1, minibatches=1, num_steps=cfg.ppo.chunk_length))
-    trainer = Trainer(eval_cfg, agent_num_tasks=len(TASKS[cfg.env]))
+    trainer = Trainer(playing_config(cfg, env, 1), agent_num_tasks=len(TASKS[cfg.env]))
     ins = trainer.env.instructions[instruction]
     grounder = make_grounder(trainer.grounder.params, (ins,), trainer.grid, cfg.kernel_sigma,
                              oracle=cfg.grounding == "oracle")

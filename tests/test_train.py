@@ -311,6 +311,28 @@ def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_start
     assert done[:, :].sum() >= episodes  # the queue did start episodes beyond the first three
 
 
+def test_an_agent_plays_without_its_intrinsic_reward_and_its_outcomes_do_not_change(tiny_run, tiny_run_evaluated):
+    """Evaluation (and show_agent, behaviour.py, correlation.py) plays an agent with no intrinsic reward: ND_CLIP's
+    would need the run's novelty predictor, which a policy file does not keep. The reward never reaches the policy,
+    so an ND_CLIP config plays the same episodes as the tiny focal run's own reward step gives."""
+    from copl_jax.evaluate import evaluation_program, outcome_program, playing_config
+    from copl_jax.policy import load_agent
+
+    cfg, run_params, _ = load_agent(str(tiny_run))
+    assert cfg.reward == "focal" and playing_config(cfg, cfg.env, 3).reward == "sparse"
+    params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x[0])), run_params)
+    key = jax.random.PRNGKey(11)
+    trainer, program = evaluation_program(dataclasses.replace(cfg, reward="ndclip"), cfg.env, EVAL_EPISODES,
+                                          envs=EVAL_SLOTS)
+    got = program(params, key, trainer.env_params, trainer.grounder)
+    kept = Trainer(dataclasses.replace(playing_config(cfg, cfg.env, EVAL_SLOTS), reward="focal"),
+                   agent_num_tasks=len(TASKS[cfg.env]))
+    kept_program = outcome_program(kept, EVAL_SLOTS, EVAL_EPISODES, 200, greedy=False)
+    want = kept_program(params, key, kept.env_params, kept.grounder)
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_exported_policy_evaluates_as_its_run(tiny_run, tiny_run_evaluated, tmp_path):
     from copl_jax.evaluate import evaluate
     from copl_jax.policy import export_policy, load_agent, load_policy
