@@ -255,15 +255,20 @@ def test_evaluate_plot_and_transfer_checks(tiny_run, tiny_run_evaluated, tmp_pat
 def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_started(tiny_run, tiny_run_evaluated):
     """Five episodes through three envs: each env starts the next episode as its own ends; the recorded ones are the
     first five started (ids in slot order), each once, and the loop stops when the last of them ends. The
-    bookkeeping is replayed in NumPy on a plain scan of the same steps. The program is evaluate()'s own for the
-    tiny run (after ``tiny_run_evaluated``, a compile-cache hit), run with the step limit cut to 12."""
-    from copl_jax.evaluate import evaluation_program
+    bookkeeping is replayed in NumPy on a plain scan of the same steps, stepped with the run's own focal reward.
+    The program is evaluate()'s for the tiny run (after ``tiny_run_evaluated``, a compile-cache hit), asked for
+    with reward=ndclip: evaluation plays without the intrinsic reward (ND_CLIP's would need the run's novelty
+    predictor, which a policy file does not keep), and the episodes must not change for it."""
+    from copl_jax.evaluate import evaluation_program, playing_config
     from copl_jax.policy import load_agent
     from copl_jax.train.rollout import make_grounder
     from copl_jax.world.env import single_instruction
 
     cfg, run_params, _ = load_agent(str(tiny_run))
-    trainer, program = evaluation_program(cfg, cfg.env, EVAL_EPISODES, envs=EVAL_SLOTS)
+    assert cfg.reward == "focal" and playing_config(cfg, cfg.env, 3).reward == "sparse"
+    trainer, program = evaluation_program(dataclasses.replace(cfg, reward="ndclip"), cfg.env, EVAL_EPISODES,
+                                          envs=EVAL_SLOTS)
+    own = Trainer(dataclasses.replace(trainer.cfg, reward="focal"), agent_num_tasks=len(TASKS[cfg.env]))
     slots, episodes, limit = EVAL_SLOTS, EVAL_EPISODES, 12
     assert trainer.cfg.ppo.num_envs == slots
     params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x[0])), run_params)  # as evaluate() passes them
@@ -278,7 +283,7 @@ def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_start
 
     @jax.jit
     def reference(params, key):  # every step up to the cap, as a scan
-        stepper = trainer.make_stepper(env_params, grounder)
+        stepper = own.make_stepper(env_params, grounder)
         k_reset, k_run = jax.random.split(key)
         carry = stepper.reset(k_reset, slots, stagger=False)
 
@@ -309,28 +314,6 @@ def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_start
         np.testing.assert_array_equal(got, want[name], err_msg=name)
     assert (length >= 1).all() and (length <= limit).all() and (success + failure <= 1).all()
     assert done[:, :].sum() >= episodes  # the queue did start episodes beyond the first three
-
-
-def test_an_agent_plays_without_its_intrinsic_reward_and_its_outcomes_do_not_change(tiny_run, tiny_run_evaluated):
-    """Evaluation (and show_agent, behaviour.py, correlation.py) plays an agent with no intrinsic reward: ND_CLIP's
-    would need the run's novelty predictor, which a policy file does not keep. The reward never reaches the policy,
-    so an ND_CLIP config plays the same episodes as the tiny focal run's own reward step gives."""
-    from copl_jax.evaluate import evaluation_program, outcome_program, playing_config
-    from copl_jax.policy import load_agent
-
-    cfg, run_params, _ = load_agent(str(tiny_run))
-    assert cfg.reward == "focal" and playing_config(cfg, cfg.env, 3).reward == "sparse"
-    params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x[0])), run_params)
-    key = jax.random.PRNGKey(11)
-    trainer, program = evaluation_program(dataclasses.replace(cfg, reward="ndclip"), cfg.env, EVAL_EPISODES,
-                                          envs=EVAL_SLOTS)
-    got = program(params, key, trainer.env_params, trainer.grounder)
-    kept = Trainer(dataclasses.replace(playing_config(cfg, cfg.env, EVAL_SLOTS), reward="focal"),
-                   agent_num_tasks=len(TASKS[cfg.env]))
-    kept_program = outcome_program(kept, EVAL_SLOTS, EVAL_EPISODES, 200, greedy=False)
-    want = kept_program(params, key, kept.env_params, kept.grounder)
-    for a, b in zip(got, want):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_exported_policy_evaluates_as_its_run(tiny_run, tiny_run_evaluated, tmp_path):
