@@ -259,15 +259,15 @@ def test_evaluation_queues_episodes_through_its_envs_and_records_the_first_start
     The program is evaluate()'s for the tiny run (after ``tiny_run_evaluated``, a compile-cache hit), asked for
     with reward=ndclip: evaluation plays without the intrinsic reward (ND_CLIP's would need the run's novelty
     predictor, which a policy file does not keep), and the episodes must not change for it."""
-    from copl_jax.evaluate import evaluation_program, playing_config
+    from copl_jax.evaluate import evaluation_program
     from copl_jax.policy import load_agent
     from copl_jax.train.rollout import make_grounder
     from copl_jax.world.env import single_instruction
 
     cfg, run_params, _ = load_agent(str(tiny_run))
-    assert cfg.reward == "focal" and playing_config(cfg, cfg.env, 3).reward == "sparse"
     trainer, program = evaluation_program(dataclasses.replace(cfg, reward="ndclip"), cfg.env, EVAL_EPISODES,
                                           envs=EVAL_SLOTS)
+    assert cfg.reward == "focal" and trainer.cfg.reward == "sparse"
     own = Trainer(dataclasses.replace(trainer.cfg, reward="focal"), agent_num_tasks=len(TASKS[cfg.env]))
     slots, episodes, limit = EVAL_SLOTS, EVAL_EPISODES, 12
     assert trainer.cfg.ppo.num_envs == slots
